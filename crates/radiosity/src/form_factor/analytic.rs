@@ -1,0 +1,1 @@
+//! Analytic form-factor kernels (to be written).

@@ -1,0 +1,436 @@
+//! Meshing: every surface is subdivided into elements, the unknowns of the radiosity system.
+//!
+//! Quads become an `nu x nv` grid of quads (bilinear in the quad's corners, so every element is
+//! planar and convex); triangles become an `n x n` barycentric grid of `n^2` triangles (the
+//! uniform generalisation of the 4-way split: `n = 2^k` is exactly `k` rounds of it). `n`, `nu`
+//! and `nv` are the smallest counts that bring every element's longest edge to at most
+//! `max_edge`; with a target element count instead, `max_edge` is found by bisection so that the
+//! total comes as close to it as the grids allow.
+//!
+//! Elements of one surface share their vertices (for smooth shading); elements of different
+//! surfaces never do. The store is flat arrays (struct of arrays) so millions of elements fit.
+
+use crate::error::{Error, Result};
+use crate::geometry;
+use crate::ids::{ElementId, MaterialId, ObjectId, SurfaceId};
+use crate::scene::{Material, Object, Scene};
+use glam::DVec3;
+use std::ops::Range;
+
+/// Marks the unused fourth vertex of a triangular element.
+pub const NO_VERTEX: u32 = u32::MAX;
+
+/// How fine to mesh.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum MeshParams {
+    /// One element per surface.
+    #[default]
+    Coarse,
+    /// Every element's longest edge at most this (scene units).
+    MaxEdge(f64),
+    /// About this many elements in total.
+    Elements(usize),
+}
+
+/// A small polygon (an element): 3 or 4 vertices.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Poly {
+    /// Vertices; only the first `len` are used.
+    pub v: [DVec3; 4],
+    /// 3 or 4.
+    pub len: usize,
+}
+
+impl Poly {
+    /// A polygon from a slice of 3 or 4 vertices.
+    pub fn from_slice(s: &[DVec3]) -> Self {
+        let mut v = [DVec3::ZERO; 4];
+        v[..s.len()].copy_from_slice(s);
+        Poly { v, len: s.len() }
+    }
+    /// The used vertices.
+    pub fn vertices(&self) -> &[DVec3] {
+        &self.v[..self.len]
+    }
+}
+
+/// The element mesh of a scene.
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    /// Vertex positions, shared by the elements of one surface.
+    pub positions: Vec<DVec3>,
+    /// Element vertex indices, counter-clockwise; `[3] == NO_VERTEX` for a triangle.
+    pub elements: Vec<[u32; 4]>,
+    /// Element areas (exact polygon areas).
+    pub area: Vec<f64>,
+    /// Element area centroids.
+    pub centroid: Vec<DVec3>,
+    /// Element unit normals (front side).
+    pub normal: Vec<DVec3>,
+    /// Element -> surface.
+    pub surface: Vec<SurfaceId>,
+    /// Surface -> its elements (contiguous).
+    pub surface_elements: Vec<Range<u32>>,
+    /// Surface -> object.
+    pub surface_object: Vec<ObjectId>,
+    /// Surface -> material.
+    pub surface_material: Vec<MaterialId>,
+    /// Surface corner polygons (the unmeshed surfaces).
+    pub surface_polys: Vec<Poly>,
+    /// Materials (copied from the scene).
+    pub materials: Vec<Material>,
+    /// Objects (copied from the scene).
+    pub objects: Vec<Object>,
+}
+
+impl Mesh {
+    /// Meshes a scene.
+    pub fn subdivide(scene: &Scene, params: MeshParams) -> Result<Mesh> {
+        if scene.surfaces.is_empty() {
+            return Err(Error::parse(&scene.source, 0, "the scene has no faces"));
+        }
+        let max_edge = match params {
+            MeshParams::Coarse => f64::INFINITY,
+            MeshParams::MaxEdge(l) => {
+                if !(l > 0.0 && l.is_finite()) {
+                    return Err(Error::InvalidArgument(format!(
+                        "max edge must be a positive length, got {l}"
+                    )));
+                }
+                l
+            }
+            MeshParams::Elements(n) => {
+                if n == 0 {
+                    return Err(Error::InvalidArgument(
+                        "element count must be at least 1".into(),
+                    ));
+                }
+                edge_for_count(scene, n)
+            }
+        };
+        let mut mesh = Mesh {
+            materials: scene.materials.clone(),
+            objects: scene.objects.clone(),
+            ..Default::default()
+        };
+        for (s, surf) in scene.surfaces.iter().enumerate() {
+            let start = mesh.elements.len() as u32;
+            let v = &surf.vertices;
+            if v.len() == 4 {
+                let (nu, nv) = quad_counts(v, max_edge);
+                mesh.push_quad_grid(v, nu, nv, SurfaceId(s as u32));
+            } else {
+                let n = tri_count(v, max_edge);
+                mesh.push_tri_grid(v, n, SurfaceId(s as u32));
+            }
+            mesh.surface_elements
+                .push(start..mesh.elements.len() as u32);
+            mesh.surface_object.push(surf.object);
+            mesh.surface_material.push(surf.material);
+            mesh.surface_polys.push(Poly::from_slice(v));
+        }
+        Ok(mesh)
+    }
+
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.elements.len()
+    }
+
+    /// Whether the mesh has no elements.
+    pub fn is_empty(&self) -> bool {
+        self.elements.is_empty()
+    }
+
+    /// The polygon of an element.
+    #[inline]
+    pub fn polygon(&self, e: ElementId) -> Poly {
+        let idx = self.elements[e.index()];
+        let len = if idx[3] == NO_VERTEX { 3 } else { 4 };
+        let mut v = [DVec3::ZERO; 4];
+        for k in 0..len {
+            v[k] = self.positions[idx[k] as usize];
+        }
+        Poly { v, len }
+    }
+
+    /// The material of an element.
+    #[inline]
+    pub fn material(&self, e: ElementId) -> &Material {
+        let s = self.surface[e.index()];
+        &self.materials[self.surface_material[s.index()].index()]
+    }
+
+    /// The object of an element.
+    #[inline]
+    pub fn object(&self, e: ElementId) -> ObjectId {
+        self.surface_object[self.surface[e.index()].index()]
+    }
+
+    /// Reflectance of every element.
+    pub fn rho(&self) -> Vec<DVec3> {
+        (0..self.len())
+            .map(|e| self.material(ElementId::from(e)).rho)
+            .collect()
+    }
+
+    /// Emitted radiosity E = pi * L_e of every element.
+    pub fn emission(&self) -> Vec<DVec3> {
+        (0..self.len())
+            .map(|e| self.material(ElementId::from(e)).emitted_radiosity())
+            .collect()
+    }
+
+    /// Total area.
+    pub fn total_area(&self) -> f64 {
+        self.area.iter().sum()
+    }
+
+    /// The triangles of the mesh (quads split along their 0-2 diagonal) with the element each
+    /// belongs to: the input of a closest-hit ray-query structure.
+    pub fn triangles(&self) -> (Vec<[DVec3; 3]>, Vec<u32>) {
+        let mut tris = Vec::with_capacity(self.len() * 2);
+        let mut ids = Vec::with_capacity(self.len() * 2);
+        for (e, idx) in self.elements.iter().enumerate() {
+            let p = |k: usize| self.positions[idx[k] as usize];
+            tris.push([p(0), p(1), p(2)]);
+            ids.push(e as u32);
+            if idx[3] != NO_VERTEX {
+                tris.push([p(0), p(2), p(3)]);
+                ids.push(e as u32);
+            }
+        }
+        (tris, ids)
+    }
+
+    /// The triangles of the unmeshed surfaces with the surface each belongs to: the input of
+    /// an occlusion structure (far fewer triangles than the elements have).
+    pub fn surface_triangles(&self) -> (Vec<[DVec3; 3]>, Vec<u32>) {
+        let mut tris = Vec::with_capacity(self.surface_polys.len() * 2);
+        let mut ids = Vec::with_capacity(self.surface_polys.len() * 2);
+        for (s, p) in self.surface_polys.iter().enumerate() {
+            tris.push([p.v[0], p.v[1], p.v[2]]);
+            ids.push(s as u32);
+            if p.len == 4 {
+                tris.push([p.v[0], p.v[2], p.v[3]]);
+                ids.push(s as u32);
+            }
+        }
+        (tris, ids)
+    }
+
+    /// Elements grouped by object, in object order.
+    pub fn elements_by_object(&self) -> Vec<Vec<ElementId>> {
+        let mut groups = vec![Vec::new(); self.objects.len()];
+        for e in 0..self.len() {
+            let o = self.object(ElementId::from(e));
+            groups[o.index()].push(ElementId::from(e));
+        }
+        groups
+    }
+
+    fn push_element(&mut self, idx: [u32; 4], surface: SurfaceId) {
+        let len = if idx[3] == NO_VERTEX { 3 } else { 4 };
+        let mut v = [DVec3::ZERO; 4];
+        for k in 0..len {
+            v[k] = self.positions[idx[k] as usize];
+        }
+        let poly = &v[..len];
+        self.elements.push(idx);
+        self.area.push(geometry::area(poly));
+        self.centroid.push(geometry::centroid(poly));
+        self.normal.push(geometry::normal(poly));
+        self.surface.push(surface);
+    }
+
+    fn push_quad_grid(&mut self, c: &[DVec3], nu: usize, nv: usize, surface: SurfaceId) {
+        let base = self.positions.len() as u32;
+        for j in 0..=nv {
+            let v = j as f64 / nv as f64;
+            for i in 0..=nu {
+                let u = i as f64 / nu as f64;
+                let p = (1.0 - u) * (1.0 - v) * c[0]
+                    + u * (1.0 - v) * c[1]
+                    + u * v * c[2]
+                    + (1.0 - u) * v * c[3];
+                self.positions.push(p);
+            }
+        }
+        let row = nu as u32 + 1;
+        for j in 0..nv as u32 {
+            for i in 0..nu as u32 {
+                let a = base + j * row + i;
+                self.push_element([a, a + 1, a + row + 1, a + row], surface);
+            }
+        }
+    }
+
+    fn push_tri_grid(&mut self, c: &[DVec3], n: usize, surface: SurfaceId) {
+        let base = self.positions.len() as u32;
+        // Vertex (a, b), a + b <= n, at c0 + a/n (c1 - c0) + b/n (c2 - c0); row b holds n - b + 1.
+        let mut row_start = Vec::with_capacity(n + 2);
+        let mut count = 0u32;
+        for b in 0..=n {
+            row_start.push(count);
+            for a in 0..=(n - b) {
+                let p = c[0]
+                    + (a as f64 / n as f64) * (c[1] - c[0])
+                    + (b as f64 / n as f64) * (c[2] - c[0]);
+                self.positions.push(p);
+                count += 1;
+            }
+        }
+        let id = |a: usize, b: usize| base + row_start[b] + a as u32;
+        for b in 0..n {
+            for a in 0..(n - b) {
+                self.push_element([id(a, b), id(a + 1, b), id(a, b + 1), NO_VERTEX], surface);
+                if a + b + 1 < n {
+                    self.push_element(
+                        [id(a + 1, b), id(a + 1, b + 1), id(a, b + 1), NO_VERTEX],
+                        surface,
+                    );
+                }
+            }
+        }
+    }
+}
+
+fn divisions(len: f64, max_edge: f64) -> usize {
+    if max_edge.is_infinite() {
+        1
+    } else {
+        ((len / max_edge) * (1.0 - 1e-12)).ceil().max(1.0) as usize
+    }
+}
+
+fn quad_counts(c: &[DVec3], max_edge: f64) -> (usize, usize) {
+    let lu = c[0].distance(c[1]).max(c[3].distance(c[2]));
+    let lv = c[1].distance(c[2]).max(c[0].distance(c[3]));
+    (divisions(lu, max_edge), divisions(lv, max_edge))
+}
+
+fn tri_count(c: &[DVec3], max_edge: f64) -> usize {
+    divisions(geometry::longest_edge(c), max_edge)
+}
+
+/// Number of elements a scene gets at a given maximum edge length.
+pub fn element_count(scene: &Scene, max_edge: f64) -> usize {
+    scene
+        .surfaces
+        .iter()
+        .map(|s| {
+            if s.vertices.len() == 4 {
+                let (nu, nv) = quad_counts(&s.vertices, max_edge);
+                nu * nv
+            } else {
+                let n = tri_count(&s.vertices, max_edge);
+                n * n
+            }
+        })
+        .sum()
+}
+
+/// The maximum edge length whose element count comes closest to `target`.
+fn edge_for_count(scene: &Scene, target: usize) -> f64 {
+    let longest = scene
+        .surfaces
+        .iter()
+        .map(|s| geometry::longest_edge(&s.vertices))
+        .fold(0.0, f64::max);
+    if element_count(scene, longest) >= target {
+        return longest;
+    }
+    // count(L) is non-increasing in L: bisect on log L for the smallest L with count <= target.
+    let (mut lo, mut hi) = (longest * 1e-6, longest);
+    for _ in 0..60 {
+        let mid = (lo * hi).sqrt();
+        if element_count(scene, mid) > target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let (clo, chi) = (element_count(scene, lo), element_count(scene, hi));
+    if clo.abs_diff(target) < chi.abs_diff(target) {
+        lo
+    } else {
+        hi
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing;
+
+    #[test]
+    fn areas_are_kept_exactly() {
+        let scene = testing::cornell_box();
+        for params in [
+            MeshParams::Coarse,
+            MeshParams::MaxEdge(50.0),
+            MeshParams::Elements(3000),
+        ] {
+            let mesh = Mesh::subdivide(&scene, params).unwrap();
+            let rel = (mesh.total_area() - scene.total_area()).abs() / scene.total_area();
+            assert!(rel < 1e-12, "{params:?}: {rel}");
+            for (s, range) in mesh.surface_elements.iter().enumerate() {
+                let sum: f64 = range.clone().map(|e| mesh.area[e as usize]).sum();
+                let want = scene.surfaces[s].area();
+                assert!((sum - want).abs() <= 1e-9 * want);
+                for e in range.clone() {
+                    let n = mesh.normal[e as usize];
+                    assert!(n.dot(scene.surfaces[s].normal()) > 1.0 - 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn max_edge_is_respected() {
+        let scene = testing::cornell_box();
+        let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(40.0)).unwrap();
+        for e in 0..mesh.len() {
+            let p = mesh.polygon(ElementId::from(e));
+            assert!(geometry::longest_edge(p.vertices()) <= 40.0 * (1.0 + 1e-9));
+        }
+    }
+
+    #[test]
+    fn element_target_is_approached() {
+        let scene = testing::cornell_box();
+        for n in [500, 2000, 10_000] {
+            let mesh = Mesh::subdivide(&scene, MeshParams::Elements(n)).unwrap();
+            let rel = (mesh.len() as f64 - n as f64).abs() / n as f64;
+            assert!(rel < 0.15, "asked {n}, got {}", mesh.len());
+        }
+    }
+
+    #[test]
+    fn triangle_grid_shares_vertices_and_tiles() {
+        let mut scene = Scene::default();
+        scene.materials.push(Material::default_grey());
+        scene.objects.push(Object { name: "t".into() });
+        scene.add_polygon(
+            &[
+                DVec3::ZERO,
+                DVec3::new(4.0, 0.0, 0.0),
+                DVec3::new(0.0, 3.0, 0.0),
+            ],
+            ObjectId(0),
+            MaterialId(0),
+            1,
+        );
+        let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(1.0)).unwrap();
+        assert_eq!(mesh.len(), 25);
+        assert_eq!(mesh.positions.len(), 21);
+        assert!((mesh.total_area() - 6.0).abs() < 1e-12);
+        assert!(mesh.normal.iter().all(|n| (*n - DVec3::Z).length() < 1e-12));
+    }
+
+    #[test]
+    fn empty_scene_is_an_error() {
+        let scene = Scene::default();
+        assert!(Mesh::subdivide(&scene, MeshParams::Coarse).is_err());
+    }
+}

@@ -1,0 +1,222 @@
+//! The scene model: named objects made of planar polygons (triangles and convex quads), each
+//! with a diffuse material, plus an optional camera.
+//!
+//! Conventions: faces are one-sided, the front is the side from which the vertices run
+//! counter-clockwise; every face blocks light from both sides; only the front emits and
+//! reflects. `rho` is the diffuse reflectance (linear RGB, each channel in [0, 1)); `emission` is
+//! the emitted radiance L_e (linear RGB, >= 0); emitted radiosity is E = pi * L_e.
+//!
+//! Readers: [`obj`] (Wavefront OBJ + MTL) and [`builtin`] (scenes compiled into the binary).
+
+pub mod builtin;
+pub mod obj;
+
+use crate::error::{Error, Result};
+use crate::geometry;
+use crate::ids::{MaterialId, ObjectId};
+use glam::DVec3;
+use std::f64::consts::PI;
+use std::path::Path;
+
+/// A diffuse material.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Material {
+    /// Material name (MTL `newmtl`).
+    pub name: String,
+    /// Diffuse reflectance, linear RGB, each channel in [0, 1).
+    pub rho: DVec3,
+    /// Emitted radiance L_e, linear RGB, >= 0.
+    pub emission: DVec3,
+}
+
+impl Material {
+    /// The grey material given to surfaces whose material is missing.
+    pub fn default_grey() -> Self {
+        Material {
+            name: "default".into(),
+            rho: DVec3::splat(0.5),
+            emission: DVec3::ZERO,
+        }
+    }
+
+    /// Emitted radiosity E = pi * L_e.
+    pub fn emitted_radiosity(&self) -> DVec3 {
+        PI * self.emission
+    }
+}
+
+/// A named object (OBJ `o` or `g`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Object {
+    /// The name, as in the file.
+    pub name: String,
+}
+
+/// One planar, convex polygon of the scene: a triangle or a quad.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Surface {
+    /// Vertices, counter-clockwise seen from the front (3 or 4 of them).
+    pub vertices: Vec<DVec3>,
+    /// The object it belongs to.
+    pub object: ObjectId,
+    /// Its material.
+    pub material: MaterialId,
+    /// The line of the source file it comes from (0 if none).
+    pub line: usize,
+}
+
+impl Surface {
+    /// Area.
+    pub fn area(&self) -> f64 {
+        geometry::area(&self.vertices)
+    }
+    /// Unit normal (front side).
+    pub fn normal(&self) -> DVec3 {
+        geometry::normal(&self.vertices)
+    }
+}
+
+/// A pinhole camera: origin, target, up and horizontal field of view.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// Eye position.
+    pub origin: DVec3,
+    /// A point the camera looks at.
+    pub target: DVec3,
+    /// Up direction.
+    pub up: DVec3,
+    /// Horizontal field of view, degrees.
+    pub fov_deg: f64,
+}
+
+/// A scene ready to be meshed.
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    /// Where it came from (a path or a built-in name), used in messages.
+    pub source: String,
+    /// Objects in order of first appearance.
+    pub objects: Vec<Object>,
+    /// Materials; surfaces index them.
+    pub materials: Vec<Material>,
+    /// Planar convex polygons.
+    pub surfaces: Vec<Surface>,
+    /// The scene's own camera, if it has one.
+    pub camera: Option<Camera>,
+    /// Warnings found while loading (missing materials, dropped faces, ...).
+    pub warnings: Vec<String>,
+}
+
+/// Axis-aligned bounds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    /// Minimum corner.
+    pub min: DVec3,
+    /// Maximum corner.
+    pub max: DVec3,
+}
+
+impl Scene {
+    /// Loads a scene: `name` is a built-in scene name (see [`builtin::NAMES`]) or a path to a
+    /// Wavefront OBJ file.
+    pub fn load(name: &str) -> Result<Scene> {
+        if let Some(scene) = builtin::load(name)? {
+            return Ok(scene);
+        }
+        let path = Path::new(name);
+        if path.is_file() {
+            match path
+                .extension()
+                .and_then(|e| e.to_str())
+                .map(|e| e.to_ascii_lowercase())
+            {
+                Some(ext) if ext == "obj" => obj::load(path),
+                _ => Err(Error::parse(
+                    name,
+                    0,
+                    "unsupported scene format (supported: .obj)",
+                )),
+            }
+        } else {
+            Err(Error::UnknownScene {
+                name: name.to_string(),
+                valid: builtin::NAMES.join(", "),
+            })
+        }
+    }
+
+    /// Total surface area.
+    pub fn total_area(&self) -> f64 {
+        self.surfaces.iter().map(Surface::area).sum()
+    }
+
+    /// Bounds of all vertices (`None` for an empty scene).
+    pub fn bounds(&self) -> Option<Bounds> {
+        let mut it = self.surfaces.iter().flat_map(|s| s.vertices.iter());
+        let first = *it.next()?;
+        let (min, max) = it.fold((first, first), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        Some(Bounds { min, max })
+    }
+
+    /// Material of a surface.
+    pub fn material(&self, id: MaterialId) -> &Material {
+        &self.materials[id.index()]
+    }
+
+    /// Adds a polygon (any number of vertices, counter-clockwise from the front) as one or more
+    /// planar convex surfaces: a planar convex quad stays a quad; a non-planar or non-convex
+    /// quad is split along the diagonal from its first vertex (always the same way); larger
+    /// polygons are split into triangles by ear clipping. Returns how many surfaces were added
+    /// (0 for a degenerate polygon).
+    pub fn add_polygon(
+        &mut self,
+        vertices: &[DVec3],
+        object: ObjectId,
+        material: MaterialId,
+        line: usize,
+    ) -> usize {
+        let before = self.surfaces.len();
+        let push = |v: Vec<DVec3>, surfaces: &mut Vec<Surface>| {
+            if geometry::area(&v) > area_epsilon(&v) {
+                surfaces.push(Surface {
+                    vertices: v,
+                    object,
+                    material,
+                    line,
+                });
+            }
+        };
+        match vertices.len() {
+            0..=2 => {}
+            3 => push(vertices.to_vec(), &mut self.surfaces),
+            4 => {
+                let size = geometry::longest_edge(vertices);
+                if geometry::planarity_error(vertices) <= 1e-7 * size
+                    && geometry::is_convex(vertices)
+                {
+                    push(vertices.to_vec(), &mut self.surfaces);
+                } else {
+                    push(
+                        vec![vertices[0], vertices[1], vertices[2]],
+                        &mut self.surfaces,
+                    );
+                    push(
+                        vec![vertices[0], vertices[2], vertices[3]],
+                        &mut self.surfaces,
+                    );
+                }
+            }
+            _ => {
+                for tri in geometry::triangulate(vertices) {
+                    push(tri.to_vec(), &mut self.surfaces);
+                }
+            }
+        }
+        self.surfaces.len() - before
+    }
+}
+
+/// Area below which a polygon counts as degenerate: relative to its size squared.
+fn area_epsilon(v: &[DVec3]) -> f64 {
+    let s = geometry::longest_edge(v);
+    1e-12 * s * s
+}
