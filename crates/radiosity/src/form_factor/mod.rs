@@ -6,11 +6,25 @@
 //! column on demand (for the hemicube and progressive refinement) as well as the whole matrix.
 //!
 //! - [`analytic`]: closed-form and contour-integral kernels (polygon to polygon, point to polygon).
+//! - [`exact`]: analytic factors times a ray-traced visible fraction (`exact`).
+//! - [`adaptive`]: the same with adaptive refinement of partial visibility (`adaptive`).
+//! - [`shaft`]: shaft culling and stratified shadow rays between two elements.
+//!
+//! Choosing a method by name is one `match` in [`method_by_name`]; [`group_by_object`] turns
+//! element factors into area-weighted object-to-object factors.
 
+pub mod adaptive;
 pub mod analytic;
+pub mod exact;
+pub mod shaft;
+
+pub use adaptive::{Adaptive, AdaptiveParams};
+pub use exact::{Exact, ExactParams};
+pub use shaft::Occluders;
 
 use crate::error::{Error, Result};
 use crate::ids::ElementId;
+use crate::mesh::Mesh;
 use crate::progress::Progress;
 
 /// A dense row-major `n x n` matrix of form factors, `f32`.
@@ -108,4 +122,212 @@ pub trait FormFactorMethod: Sync {
         progress.finish();
         Ok(m)
     }
+}
+
+/// Names of the form-factor methods, as given to `--form-factors`.
+pub const METHOD_NAMES: &[&str] = &["exact", "adaptive"];
+
+/// Settings of every method; each method reads its own.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MethodSettings {
+    /// For `exact`.
+    pub exact: ExactParams,
+    /// For `adaptive`.
+    pub adaptive: AdaptiveParams,
+}
+
+/// The method of the given name over a mesh and its occluders.
+pub fn method_by_name<'a>(
+    name: &str,
+    mesh: &'a Mesh,
+    occ: &'a Occluders,
+    settings: &MethodSettings,
+) -> Result<Box<dyn FormFactorMethod + 'a>> {
+    Ok(match name {
+        "exact" => Box::new(Exact::new(mesh, occ, settings.exact)),
+        "adaptive" => Box::new(Adaptive::new(mesh, occ, settings.adaptive)),
+        _ => {
+            return Err(Error::UnknownName {
+                kind: "form-factor method",
+                name: name.to_string(),
+                valid: METHOD_NAMES.join(", "),
+            })
+        }
+    })
+}
+
+/// Form factors between groups of elements (objects).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroupedFactors {
+    /// Group names, in order of first appearance.
+    pub names: Vec<String>,
+    /// Group areas.
+    pub areas: Vec<f64>,
+    /// `matrix[a][b]` = F from group a to group b.
+    pub matrix: Vec<Vec<f64>>,
+}
+
+/// Area-weighted object-to-object factors F_AB = sum_{i in A} A_i sum_{j in B} F_ij / A_A,
+/// streaming rows in parallel (memory O(n) per thread; no element matrix is stored).
+pub fn group_by_object(
+    method: &dyn FormFactorMethod,
+    mesh: &Mesh,
+    progress: &dyn Progress,
+) -> GroupedFactors {
+    use rayon::prelude::*;
+    let n = mesh.len();
+    let k = mesh.objects.len();
+    let object_of: Vec<usize> = (0..n)
+        .map(|e| mesh.object(ElementId::from(e)).index())
+        .collect();
+    progress.start("form factors", n as u64);
+    let sums = (0..n)
+        .into_par_iter()
+        .fold(
+            || (vec![0.0f32; n], vec![0.0f64; k * k]),
+            |(mut row, mut acc), i| {
+                method.row(ElementId::from(i), &mut row);
+                let a = object_of[i];
+                let ai = mesh.area[i];
+                for (j, f) in row.iter().enumerate() {
+                    acc[a * k + object_of[j]] += ai * *f as f64;
+                }
+                progress.inc(1);
+                (row, acc)
+            },
+        )
+        .map(|(_, acc)| acc)
+        .reduce(
+            || vec![0.0f64; k * k],
+            |mut x, y| {
+                for (a, b) in x.iter_mut().zip(y) {
+                    *a += b;
+                }
+                x
+            },
+        );
+    progress.finish();
+    let mut areas = vec![0.0; k];
+    for (e, a) in object_of.iter().enumerate() {
+        areas[*a] += mesh.area[e];
+    }
+    let matrix = (0..k)
+        .map(|a| {
+            (0..k)
+                .map(|b| {
+                    if areas[a] > 0.0 {
+                        sums[a * k + b] / areas[a]
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    GroupedFactors {
+        names: mesh.objects.iter().map(|o| o.name.clone()).collect(),
+        areas,
+        matrix,
+    }
+}
+
+/// Groups a stored element matrix by object (see [`group_by_object`]).
+pub fn group_matrix_by_object(m: &FormFactorMatrix, mesh: &Mesh) -> GroupedFactors {
+    let k = mesh.objects.len();
+    let mut sums = vec![0.0f64; k * k];
+    let mut areas = vec![0.0; k];
+    for i in 0..m.n {
+        let a = mesh.object(ElementId::from(i)).index();
+        areas[a] += mesh.area[i];
+        for (j, f) in m.row(i).iter().enumerate() {
+            let b = mesh.object(ElementId::from(j)).index();
+            sums[a * k + b] += mesh.area[i] * *f as f64;
+        }
+    }
+    GroupedFactors {
+        names: mesh.objects.iter().map(|o| o.name.clone()).collect(),
+        matrix: (0..k)
+            .map(|a| {
+                (0..k)
+                    .map(|b| {
+                        if areas[a] > 0.0 {
+                            sums[a * k + b] / areas[a]
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect()
+            })
+            .collect(),
+        areas,
+    }
+}
+
+/// Result of [`object_factors_refined`].
+#[derive(Clone, Debug)]
+pub struct Refined {
+    /// The object factors of the finest level.
+    pub factors: GroupedFactors,
+    /// Elements of the finest mesh.
+    pub elements: usize,
+    /// Largest change of any object factor between the last two levels.
+    pub change: f64,
+    /// Whether the change fell below the tolerance.
+    pub converged: bool,
+}
+
+/// Object-to-object factors refined until accurate: the mesh is refined (about 4x the elements
+/// each level, starting from one element per surface) until no object factor changes by more
+/// than `tolerance` (absolute) between two levels, or the next level would exceed
+/// `max_elements`. The user asking for object factors never has to pick a mesh.
+pub fn object_factors_refined(
+    scene: &crate::scene::Scene,
+    method: &str,
+    settings: &MethodSettings,
+    tolerance: f64,
+    max_elements: usize,
+    progress: &dyn Progress,
+) -> Result<Refined> {
+    use crate::mesh::MeshParams;
+    let mut mesh = Mesh::subdivide(scene, MeshParams::Coarse)?;
+    let occ = Occluders::from_mesh(&mesh);
+    let mut prev = group_by_object(
+        method_by_name(method, &mesh, &occ, settings)?.as_ref(),
+        &mesh,
+        progress,
+    );
+    let mut change = f64::INFINITY;
+    loop {
+        let target = (mesh.len() * 4).max(16);
+        if target > max_elements {
+            break;
+        }
+        let next = Mesh::subdivide(scene, MeshParams::Elements(target))?;
+        if next.len() <= mesh.len() {
+            break;
+        }
+        mesh = next;
+        let cur = group_by_object(
+            method_by_name(method, &mesh, &occ, settings)?.as_ref(),
+            &mesh,
+            progress,
+        );
+        change = prev
+            .matrix
+            .iter()
+            .flatten()
+            .zip(cur.matrix.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        prev = cur;
+        if change <= tolerance {
+            break;
+        }
+    }
+    Ok(Refined {
+        factors: prev,
+        elements: mesh.len(),
+        converged: change <= tolerance,
+        change,
+    })
 }

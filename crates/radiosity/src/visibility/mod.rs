@@ -111,6 +111,31 @@ impl Visibility {
         best
     }
 
+    /// Whether any triangle whose id is not in `ignore` is not entirely outside one of the
+    /// planes (a plane `(n, d)` keeps points with `n . x + d >= 0`). Conservative.
+    pub fn any_in_convex(&self, planes: &[glam::DVec4], ignore: [u32; 2]) -> bool {
+        let mut out = Vec::new();
+        self.collect_in_convex(planes, ignore, &mut out);
+        !out.is_empty()
+    }
+
+    /// Indices (build order) of the triangles [`Self::any_in_convex`] would report.
+    pub fn collect_in_convex(&self, planes: &[glam::DVec4], ignore: [u32; 2], out: &mut Vec<u32>) {
+        out.clear();
+        for (k, (t, &id)) in self.tris.iter().zip(&self.ids).enumerate() {
+            if id == ignore[0] || id == ignore[1] {
+                continue;
+            }
+            let outside = planes.iter().any(|pl| {
+                t.iter()
+                    .all(|v| pl.truncate().dot(v.as_dvec3()) + pl.w < 0.0)
+            });
+            if !outside {
+                out.push(k as u32);
+            }
+        }
+    }
+
     /// [`Self::occluded`] for many rays in parallel.
     pub fn occluded_batch(&self, rays: &[Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
         out.par_iter_mut()

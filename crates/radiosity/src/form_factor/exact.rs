@@ -1,0 +1,184 @@
+//! `exact`: analytic element-to-element form factors with ray-traced visibility.
+//!
+//! Method: the unoccluded factor of every pair comes from the closed-form double contour
+//! integral (Stokes; see [`super::analytic`]), exact to near rounding. Where the scene can
+//! occlude the pair (a surface that is not entirely outside the shaft between the two elements,
+//! see [`super::shaft`]), the factor is multiplied by the kernel-weighted visible fraction of
+//! `rays_per_side^2 x rays_per_side^2` shadow rays between jittered stratified points of the two
+//! elements (Wallace, Elmquist & Haines 1989). Pairs with nothing in their shaft cast no ray.
+//!
+//! Each unordered pair is evaluated once, as G = A_i F_ij, so reciprocity A_i F_ij = A_j F_ji
+//! holds to the rounding of the stored `f32`, and 0 <= F_ij <= unoccluded F_ij always.
+//!
+//! Parameters: `rays_per_side` (default 3: 81 rays for a pair that may be occluded), `seed`
+//! (default 0), `occlusion` (default true; false gives the unoccluded factors, for convex
+//! enclosures). Cost: O(n^2) pairs, each one analytic evaluation plus a shaft test, and rays
+//! only for pairs that may be occluded. Limits: partial visibility is sampled, not refined (use
+//! `adaptive` for that); a dense matrix needs 4 n^2 bytes.
+
+use super::shaft::{self, Occluders, Scratch};
+use super::{analytic, FormFactorMatrix, FormFactorMethod};
+use crate::error::Result;
+use crate::ids::ElementId;
+use crate::mesh::Mesh;
+use crate::progress::Progress;
+use crate::sampling::mix64;
+use rayon::prelude::*;
+
+/// Parameters of [`Exact`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExactParams {
+    /// Stratified sample points per element side for visibility rays (n x n per element).
+    pub rays_per_side: usize,
+    /// Seed of the jittered samples.
+    pub seed: u64,
+    /// Whether to account for occlusion at all.
+    pub occlusion: bool,
+}
+
+impl Default for ExactParams {
+    fn default() -> Self {
+        ExactParams {
+            rays_per_side: 3,
+            seed: 0,
+            occlusion: true,
+        }
+    }
+}
+
+/// The `exact` form-factor method.
+pub struct Exact<'a> {
+    mesh: &'a Mesh,
+    occ: &'a Occluders,
+    params: ExactParams,
+}
+
+impl<'a> Exact<'a> {
+    /// The method over a mesh and its occluders.
+    pub fn new(mesh: &'a Mesh, occ: &'a Occluders, params: ExactParams) -> Self {
+        Exact { mesh, occ, params }
+    }
+
+    /// G = A_i F_ij for one pair (symmetric: the pair is put in canonical order first).
+    pub fn pair(&self, i: ElementId, j: ElementId, s: &mut Scratch) -> f64 {
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        pair_g(self.mesh, self.occ, a, b, &self.params, s)
+    }
+}
+
+/// The pair key for reproducible samples.
+pub(crate) fn pair_key(a: ElementId, b: ElementId, seed: u64) -> u64 {
+    mix64(((a.0 as u64) << 32 | b.0 as u64) ^ mix64(seed))
+}
+
+/// G = A_a F_ab with visibility, for a < b.
+pub(crate) fn pair_g(
+    mesh: &Mesh,
+    occ: &Occluders,
+    a: ElementId,
+    b: ElementId,
+    params: &ExactParams,
+    s: &mut Scratch,
+) -> f64 {
+    if a == b {
+        return 0.0;
+    }
+    let (sa, sb) = (mesh.surface[a.index()], mesh.surface[b.index()]);
+    if sa == sb {
+        return 0.0; // one planar surface
+    }
+    let p = mesh.polygon(a);
+    let q = mesh.polygon(b);
+    let g = analytic::polygon_to_polygon(p.vertices(), q.vertices());
+    if g <= 0.0 || !params.occlusion {
+        return g.max(0.0);
+    }
+    let ignore = [sa.0, sb.0];
+    if !shaft::may_be_occluded(occ, p.vertices(), q.vertices(), ignore, s) {
+        return g;
+    }
+    let v = shaft::visible_fraction(
+        occ,
+        p.vertices(),
+        q.vertices(),
+        ignore,
+        params.rays_per_side,
+        pair_key(a, b, params.seed),
+        s,
+    );
+    g * v
+}
+
+/// Fills a dense matrix from a symmetric pair function G(a, b), a < b: upper triangle in
+/// parallel over rows, then the lower triangle by reciprocity.
+pub(crate) fn symmetric_matrix<F>(
+    mesh: &Mesh,
+    limit_bytes: u128,
+    progress: &dyn Progress,
+    g: F,
+) -> Result<FormFactorMatrix>
+where
+    F: Fn(ElementId, ElementId, &mut Scratch) -> f64 + Sync,
+{
+    let n = mesh.len();
+    let mut m = FormFactorMatrix::zeros(n, limit_bytes)?;
+    progress.start("form factors", n as u64);
+    if n == 0 {
+        return Ok(m);
+    }
+    let area = &mesh.area;
+    m.data
+        .par_chunks_mut(n)
+        .enumerate()
+        .for_each_init(Scratch::default, |s, (i, row)| {
+            let ai = area[i];
+            for j in i + 1..n {
+                let gij = g(ElementId::from(i), ElementId::from(j), s);
+                row[j] = (gij / ai) as f32;
+            }
+            progress.inc(1);
+        });
+    // Lower triangle: F_ji = A_i F_ij / A_j, in blocks for locality.
+    const B: usize = 64;
+    let data = &mut m.data;
+    for ib in (0..n).step_by(B) {
+        for jb in (ib..n).step_by(B) {
+            for i in ib..(ib + B).min(n) {
+                for j in jb.max(i + 1)..(jb + B).min(n) {
+                    let fij = data[i * n + j] as f64;
+                    data[j * n + i] = (fij * area[i] / area[j]) as f32;
+                }
+            }
+        }
+    }
+    progress.finish();
+    Ok(m)
+}
+
+impl FormFactorMethod for Exact<'_> {
+    fn name(&self) -> &'static str {
+        "exact"
+    }
+
+    fn len(&self) -> usize {
+        self.mesh.len()
+    }
+
+    fn area(&self, i: ElementId) -> f64 {
+        self.mesh.area[i.index()]
+    }
+
+    fn row(&self, i: ElementId, out: &mut [f32]) {
+        let mut s = Scratch::default();
+        let ai = self.area(i);
+        for (j, f) in out.iter_mut().enumerate() {
+            *f = (self.pair(i, ElementId::from(j), &mut s) / ai) as f32;
+        }
+    }
+
+    fn matrix(&self, limit_bytes: u128, progress: &dyn Progress) -> Result<FormFactorMatrix> {
+        symmetric_matrix(self.mesh, limit_bytes, progress, |a, b, s| {
+            pair_g(self.mesh, self.occ, a, b, &self.params, s)
+        })
+    }
+}

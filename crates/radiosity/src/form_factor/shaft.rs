@@ -1,0 +1,217 @@
+//! Visibility between two elements: shaft culling, then stratified shadow rays.
+//!
+//! The shaft is the convex hull of the two polygons (Haines & Wallace 1994 bound it with planes
+//! of the two boxes; we use the exact hull planes: every plane through an edge of one polygon
+//! and a vertex of the other, or through either polygon, that has all vertices on one side).
+//! Occluder triangles come from a [`Visibility`] built over the scene's surfaces (ids = surface
+//! ids); the two surfaces the elements lie on are ignored (a planar surface cannot occlude
+//! itself). A candidate survives if it is not entirely outside one hull plane (BVH traversal)
+//! and the shaft's vertices are not all strictly on one side of its own plane. No candidate:
+//! the pair is fully visible, exactly, with no ray cast.
+//!
+//! Otherwise visibility is estimated in the spirit of Wallace, Elmquist & Haines (1989):
+//! `n x n` jittered stratified points on each element, a shadow ray for every pair of points,
+//! and each ray weighted by the point-to-point kernel cos cos / r^2, so the fraction is
+//! `V = sum K v / sum K` in [0, 1]. The form factor is then the exact unoccluded one times V:
+//! never larger than the unoccluded factor, and symmetric (one value per unordered pair).
+//! Samples are a pure function of the pair and the seed: runs are reproducible in parallel.
+
+use crate::geometry;
+use crate::sampling::{self, Rng};
+use crate::visibility::{Ray, Visibility};
+use glam::{DVec3, DVec4};
+
+/// Scene geometry for occlusion tests: a [`Visibility`] over the surfaces' triangles (ids =
+/// surface ids) and those triangles, for exact plane tests.
+pub struct Occluders {
+    /// The ray-query structure (ids = surface ids).
+    pub vis: Visibility,
+    /// Its triangles, in build order.
+    pub triangles: Vec<[DVec3; 3]>,
+    /// Size of the scene (bounding-box diagonal), for tolerances.
+    pub scale: f64,
+}
+
+impl Occluders {
+    /// Builds the occluders of a mesh from its unmeshed surfaces.
+    pub fn from_mesh(mesh: &crate::mesh::Mesh) -> Self {
+        let (triangles, ids) = mesh.surface_triangles();
+        let vis = Visibility::build(&triangles, &ids);
+        let (lo, hi) = triangles.iter().flatten().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let scale = if lo.x.is_finite() {
+            (hi - lo).length()
+        } else {
+            1.0
+        };
+        Occluders {
+            vis,
+            triangles,
+            scale,
+        }
+    }
+}
+
+/// Planes (n, d), inside where `n . x + d >= -eps`, of the convex hull of two convex polygons.
+/// `out` is cleared first.
+pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
+    out.clear();
+    let all: Vec<DVec3> = p.iter().chain(q.iter()).copied().collect();
+    let mut try_plane = |a: DVec3, b: DVec3, c: DVec3| {
+        let n = (b - a).cross(c - a);
+        let len = n.length();
+        if len <= 0.0 {
+            return;
+        }
+        let n = n / len;
+        let d = -n.dot(a);
+        let (mut lo, mut hi) = (0.0f64, 0.0f64);
+        for v in &all {
+            let s = n.dot(*v) + d;
+            lo = lo.min(s);
+            hi = hi.max(s);
+        }
+        let plane = if lo >= -eps {
+            DVec4::new(n.x, n.y, n.z, d + eps)
+        } else if hi <= eps {
+            DVec4::new(-n.x, -n.y, -n.z, -d + eps)
+        } else {
+            return;
+        };
+        if !out.iter().any(|o| {
+            (o.truncate() - plane.truncate()).length() < 1e-9 && (o.w - plane.w).abs() < eps
+        }) {
+            out.push(plane);
+        }
+    };
+    for (s, t) in [(p, q), (q, p)] {
+        let m = s.len();
+        for k in 0..m {
+            let (a, b) = (s[k], s[(k + 1) % m]);
+            for &c in t {
+                try_plane(a, b, c);
+            }
+        }
+    }
+    if p.len() >= 3 {
+        try_plane(p[0], p[1], p[2]);
+    }
+    if q.len() >= 3 {
+        try_plane(q[0], q[1], q[2]);
+    }
+}
+
+/// Reusable buffers for one thread.
+#[derive(Default)]
+pub struct Scratch {
+    planes: Vec<DVec4>,
+    candidates: Vec<u32>,
+    pts_p: Vec<DVec3>,
+    pts_q: Vec<DVec3>,
+}
+
+/// Whether any occluder may block some line between the polygons (conservative: `false` means
+/// fully visible).
+pub fn may_be_occluded(
+    occ: &Occluders,
+    p: &[DVec3],
+    q: &[DVec3],
+    ignore: [u32; 2],
+    s: &mut Scratch,
+) -> bool {
+    let eps = 1e-9 * occ.scale;
+    hull_planes(p, q, eps, &mut s.planes);
+    occ.vis
+        .collect_in_convex(&s.planes, ignore, &mut s.candidates);
+    s.candidates.iter().any(|&t| {
+        let tri = &occ.triangles[t as usize];
+        let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+        let len = n.length();
+        if len == 0.0 {
+            return false;
+        }
+        let n = n / len;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for v in p.iter().chain(q.iter()) {
+            let sd = n.dot(*v - tri[0]);
+            lo = lo.min(sd);
+            hi = hi.max(sd);
+        }
+        // The shaft lies strictly on one side of the triangle's plane: no intersection.
+        !(lo > eps || hi < -eps)
+    })
+}
+
+/// Kernel-weighted visible fraction of the lines between two polygons, from `n x n` stratified
+/// points on each (see the module header). `key` seeds the samples.
+pub fn visible_fraction(
+    occ: &Occluders,
+    p: &[DVec3],
+    q: &[DVec3],
+    ignore: [u32; 2],
+    n: usize,
+    key: u64,
+    s: &mut Scratch,
+) -> f64 {
+    let np = geometry::normal(p);
+    let nq = geometry::normal(q);
+    let mut rng = Rng::new(key);
+    s.pts_p.clear();
+    s.pts_q.clear();
+    sampling::stratified_points(p, n, &mut rng, &mut s.pts_p);
+    sampling::stratified_points(q, n, &mut rng, &mut s.pts_q);
+    let (mut seen, mut total) = (0.0, 0.0);
+    let mut any_blocked = false;
+    for &x in &s.pts_p {
+        for &y in &s.pts_q {
+            let d = y - x;
+            let r2 = d.length_squared();
+            if r2 == 0.0 {
+                continue;
+            }
+            let k = (np.dot(d).max(0.0) * (-nq.dot(d)).max(0.0)) / (r2 * r2);
+            if k <= 0.0 {
+                continue;
+            }
+            total += k;
+            if occ.vis.occluded(&Ray::segment(x, y), ignore) {
+                any_blocked = true;
+            } else {
+                seen += k;
+            }
+        }
+    }
+    if !any_blocked {
+        1.0
+    } else if total > 0.0 {
+        seen / total
+    } else {
+        // No pair of sample points faces each other (grazing): fall back to the plain fraction.
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::rect_z;
+
+    #[test]
+    fn hull_of_two_facing_squares_is_a_box() {
+        let p = rect_z(0.0, 1.0, 0.0, 1.0, 0.0, true);
+        let q = rect_z(0.0, 1.0, 0.0, 1.0, 1.0, false);
+        let mut planes = Vec::new();
+        hull_planes(&p, &q, 0.0, &mut planes);
+        assert_eq!(planes.len(), 6);
+        let inside = DVec3::splat(0.5);
+        assert!(planes
+            .iter()
+            .all(|pl| pl.truncate().dot(inside) + pl.w > 0.0));
+        let outside = DVec3::new(0.5, 0.5, 1.5);
+        assert!(planes
+            .iter()
+            .any(|pl| pl.truncate().dot(outside) + pl.w < 0.0));
+    }
+}
