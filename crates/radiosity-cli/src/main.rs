@@ -88,6 +88,9 @@ struct ViewFactorsArgs {
     /// Seed of the visibility samples.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Ignore occlusion (unoccluded factors, exact for convex enclosures).
+    #[arg(long)]
+    no_occlusion: bool,
     /// Object factors without a mesh flag: refine until no factor changes by more than this.
     #[arg(long, default_value_t = 1e-3)]
     tolerance: f64,
@@ -149,6 +152,8 @@ fn view_factors(a: ViewFactorsArgs) -> radiosity::Result<()> {
     }
     settings.exact.rays_per_side = a.rays;
     settings.exact.seed = a.seed;
+    settings.exact.occlusion = !a.no_occlusion;
+    settings.adaptive.occlusion = !a.no_occlusion;
     settings.adaptive.seed = a.seed;
     let format = match (a.format, a.output.as_ref().and_then(|p| p.extension())) {
         (Some(Format::Json), _) => FactorFormat::Json,

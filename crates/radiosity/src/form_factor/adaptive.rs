@@ -36,6 +36,8 @@ pub struct AdaptiveParams {
     pub rays_per_side: usize,
     /// Seed of the jittered samples.
     pub seed: u64,
+    /// Whether to account for occlusion at all.
+    pub occlusion: bool,
 }
 
 impl Default for AdaptiveParams {
@@ -45,6 +47,7 @@ impl Default for AdaptiveParams {
             max_depth: 4,
             rays_per_side: 2,
             seed: 0,
+            occlusion: true,
         }
     }
 }
@@ -106,7 +109,7 @@ fn estimate(
     if g <= 0.0 {
         return (0.0, 1.0, false);
     }
-    if !shaft::may_be_occluded(occ, p.vertices(), q.vertices(), ignore, s) {
+    if !params.occlusion || !shaft::may_be_occluded(occ, p.vertices(), q.vertices(), ignore, s) {
         return (g, 1.0, false);
     }
     let v = shaft::visible_fraction(

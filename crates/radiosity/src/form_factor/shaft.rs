@@ -6,7 +6,7 @@
 //! Occluder triangles come from a [`Visibility`] built over the scene's surfaces (ids = surface
 //! ids); the two surfaces the elements lie on are ignored (a planar surface cannot occlude
 //! itself). A candidate survives if it is not entirely outside one hull plane (BVH traversal)
-//! and the shaft's vertices are not all strictly on one side of its own plane. No candidate:
+//! and the shaft's vertices are not all on one side of its own plane (touching allowed). No candidate:
 //! the pair is fully visible, exactly, with no ray cast.
 //!
 //! Otherwise visibility is estimated in the spirit of Wallace, Elmquist & Haines (1989):
@@ -139,8 +139,9 @@ pub fn may_be_occluded(
             lo = lo.min(sd);
             hi = hi.max(sd);
         }
-        // The shaft lies strictly on one side of the triangle's plane: no intersection.
-        !(lo > eps || hi < -eps)
+        // The shaft lies in one closed half-space of the triangle's plane: a segment between
+        // two of its points can meet the plane only at an endpoint, so nothing is blocked.
+        !(lo >= -eps || hi <= eps)
     })
 }
 

@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Runs every test of the project: Rust unit, integration and doc tests of the workspace.
+# Installs what it needs (Rust from rustup if cargo is missing).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if ! command -v cargo >/dev/null 2>&1; then
+  curl --proto '=https' --tlsv1.2 -sSf https://sh.rustup.rs | sh -s -- -y --profile minimal
+  # shellcheck disable=SC1091
+  source "$HOME/.cargo/env"
+fi
+cargo test --workspace --all-targets
+cargo test --workspace --doc
