@@ -30,6 +30,8 @@ pub struct Occluders {
     pub triangles: Vec<[DVec3; 3]>,
     /// Size of the scene (bounding-box diagonal), for tolerances.
     pub scale: f64,
+    /// Shadow rays cast so far through this structure (for statistics).
+    pub rays_cast: std::sync::atomic::AtomicU64,
 }
 
 impl Occluders {
@@ -50,6 +52,7 @@ impl Occluders {
             vis,
             triangles,
             scale,
+            rays_cast: Default::default(),
         }
     }
 }
@@ -165,6 +168,7 @@ pub fn visible_fraction(
     sampling::stratified_points(q, n, &mut rng, &mut s.pts_q);
     let (mut seen, mut total) = (0.0, 0.0);
     let mut any_blocked = false;
+    let mut rays = 0u64;
     for &x in &s.pts_p {
         for &y in &s.pts_q {
             let d = y - x;
@@ -177,6 +181,7 @@ pub fn visible_fraction(
                 continue;
             }
             total += k;
+            rays += 1;
             if occ.vis.occluded(&Ray::segment(x, y), ignore) {
                 any_blocked = true;
             } else {
@@ -184,6 +189,8 @@ pub fn visible_fraction(
             }
         }
     }
+    occ.rays_cast
+        .fetch_add(rays, std::sync::atomic::Ordering::Relaxed);
     if !any_blocked {
         1.0
     } else if total > 0.0 {
