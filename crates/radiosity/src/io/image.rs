@@ -366,7 +366,7 @@ impl Image {
             self.height, self.width
         )?;
         let rle = (8..=0x7fff).contains(&self.width);
-        let mut planes = vec![Vec::with_capacity(self.width); 4];
+        let mut planes: Vec<Vec<u8>> = (0..4).map(|_| Vec::with_capacity(self.width)).collect();
         let mut out = Vec::with_capacity(self.width * 4 + 16);
         for row in self.data.chunks_exact(self.width) {
             out.clear();

@@ -11,9 +11,11 @@
 //!   writer ([`Display`]); automatic exposure is taken over the elements, weighted by area.
 //!
 //! Faces: `element face` with `property list uchar int vertex_indices`. Formats: binary little
-//! endian (default) or ASCII. Written atomically ([`crate::io::write_atomic`]). Cost: O(vertices
-//! + elements). [`read_ply`] reads such files back (ASCII or binary little endian, any scalar
-//! property types), for tests and tools; it is not a general PLY reader (no big-endian files).
+//! endian (default) or ASCII. Written atomically ([`crate::io::write_atomic`]).
+//! Cost: O(vertices + elements).
+//!
+//! [`read_ply`] reads such files back (ASCII or binary little endian, any scalar property
+//! types), for tests and tools; it is not a general PLY reader (no big-endian files).
 
 use crate::error::{Error, Result};
 use crate::io::image::{auto_exposure_weighted, Display};

@@ -285,7 +285,7 @@ fn barycentric(a: DVec3, b: DVec3, c: DVec3, p: DVec3) -> [f64; 3] {
     let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
     let (d20, d21) = (ep.dot(e0), ep.dot(e1));
     let den = d00 * d11 - d01 * d01;
-    if !(den > 0.0) {
+    if den.is_nan() || den <= 0.0 {
         return [1.0 / 3.0; 3];
     }
     let wb = (d11 * d20 - d01 * d21) / den;
@@ -413,7 +413,8 @@ mod tests {
             DVec3::new(6.0, 0.0, 0.0),
             DVec3::new(0.0, 6.0, 0.0),
         ];
-        let cases: [(Vec<DVec3>, Box<dyn Fn(DVec3) -> bool>); 2] = [
+        type Border = Box<dyn Fn(DVec3) -> bool>;
+        let cases: [(Vec<DVec3>, Border); 2] = [
             (
                 rect,
                 Box::new(|p: DVec3| {
