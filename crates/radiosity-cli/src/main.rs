@@ -6,7 +6,7 @@ mod progress;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use radiosity::form_factor::{self, MethodSettings, Occluders, METHOD_NAMES};
-use radiosity::output::{self, FactorFormat};
+use radiosity::io::{self, factors::FactorFormat};
 use radiosity::{Mesh, MeshParams, Scene};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -201,7 +201,7 @@ fn view_factors(a: ViewFactorsArgs) -> radiosity::Result<()> {
         }
     };
     match &a.output {
-        Some(path) => output::write_atomic(path, |w| output::write_factors(w, &factors, format))?,
+        Some(path) => io::write_atomic(path, |w| io::factors::write_factors(w, &factors, format))?,
         None => {
             if format == FactorFormat::Npy {
                 return Err(radiosity::Error::InvalidArgument(
@@ -209,7 +209,7 @@ fn view_factors(a: ViewFactorsArgs) -> radiosity::Result<()> {
                 ));
             }
             let mut out = std::io::stdout().lock();
-            output::write_factors(&mut out, &factors, format).map_err(|e| {
+            io::factors::write_factors(&mut out, &factors, format).map_err(|e| {
                 radiosity::Error::Write {
                     path: "<stdout>".into(),
                     message: e.to_string(),

@@ -1,46 +1,9 @@
-//! Writers for view-factor results (JSON, CSV, NumPy `.npy`), and the atomic-write rule every
-//! output follows: write a temporary file beside the target, then rename it into place, so a
-//! failed or interrupted write never loses the previous file.
+//! Writers for view-factor results: JSON, CSV and NumPy `.npy`. Files go through
+//! [`super::write_atomic`] like every other output.
 
 use crate::error::{Error, Result};
 use crate::form_factor::GroupedFactors;
 use std::io::Write;
-use std::path::Path;
-
-/// Writes `path` atomically: `fill` writes into a temporary file in the same folder, which is
-/// renamed over `path` only if `fill` succeeds.
-pub fn write_atomic<F>(path: &Path, fill: F) -> Result<()>
-where
-    F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
-{
-    let err = |message: String| Error::Write {
-        path: path.to_path_buf(),
-        message,
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| err("not a file name".into()))?
-        .to_string_lossy()
-        .into_owned();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let result = (|| -> std::io::Result<()> {
-        let file = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::new(file);
-        fill(&mut w)?;
-        w.flush()?;
-        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(err(e.to_string()));
-    }
-    Ok(())
-}
 
 /// Output formats for a view-factor matrix.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -184,19 +147,5 @@ mod tests {
         write_factors(&mut buf, &sample(), FactorFormat::Csv).unwrap();
         let text = String::from_utf8(buf).unwrap();
         assert!(text.lines().nth(2).unwrap().starts_with("\"b,c\",1.25"));
-    }
-
-    #[test]
-    fn atomic_write_keeps_old_file_on_error() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("out.json");
-        write_atomic(&p, |w| w.write_all(b"old")).unwrap();
-        let r = write_atomic(&p, |w| {
-            w.write_all(b"partial")?;
-            Err(std::io::Error::other("boom"))
-        });
-        assert!(r.is_err());
-        assert_eq!(std::fs::read(&p).unwrap(), b"old");
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 }
