@@ -12,7 +12,9 @@ pub mod ids;
 pub mod mesh;
 pub mod progress;
 pub mod scene;
+pub mod solve;
 pub mod testing;
+pub mod transport;
 pub mod visibility;
 
 pub use error::{Error, Result};
