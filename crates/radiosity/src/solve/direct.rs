@@ -11,8 +11,8 @@
 //!
 //! Parameters ([`SolveParams`]): `memory_limit_bytes` (4 GiB) bounds the `8 n^2` bytes of `M`
 //! (n = 23 170 at 4 GiB); `direct_max_elements` (20 000) bounds the time: the factorisation is
-//! `2/3 n^3` flops, 5.3 Tflop at 20 000, minutes on a desktop, much longer on two cores (see
-//! the crate's report for measured rates). Both are refused with [`Error::TooLarge`] before any
+//! `2/3 n^3` flops, 5.3 Tflop at 20 000 elements (not yet timed on this project's
+//! machines; minutes at tens of Gflop/s). Both are refused with [`Error::TooLarge`] before any
 //! work. `tolerance` and `max_iterations` are ignored: one step solves.
 //!
 //! Residual: after the solve, the exact relative residual (one [`Transport::apply`], power

@@ -7,8 +7,8 @@
 //!   (`A_i f_ij = A_i A_j / A_total`), rows sum to 1 (closed). The classic idealised enclosure:
 //!   with uniform `rho` and `e` the exact radiosity is `e / (1 - rho)` everywhere.
 //! - [`RandomReciprocal`]: `f_ij = g_ij / A_i` with `g` symmetric, non-negative, zero diagonal
-//!   (like planar elements), pseudo-random from a seed. Closed (`A_i = sum_j g_ij`, rows sum to
-//!   1) or open (`A_i = sum_j g_ij / s_i`, row `i` sums to `s_i`, drawn in `[min_row_sum, 1)`).
+//!   (like planar elements), pseudo-random from a seed. Closed (`A_i = sum_j g_ij`, rows sum
+//!   to 1) or open (`A_i = sum_j g_ij / s_i`, row `i` sums to `s_i`, drawn in `[min_row_sum, 1)`).
 //!   Construction is `O(n^2)` (the row sums); each row after that `O(n)`.
 //!
 //! Form factors are returned as `f32`, so reciprocity and row sums hold to `f32` rounding
