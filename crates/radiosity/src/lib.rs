@@ -15,7 +15,9 @@ pub mod progress;
 pub mod render;
 pub mod sampling;
 pub mod scene;
+pub mod solve;
 pub mod testing;
+pub mod transport;
 pub mod visibility;
 
 pub use error::{Error, Result};
