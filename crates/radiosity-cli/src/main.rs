@@ -3,6 +3,7 @@
 //! render / export.
 
 mod progress;
+mod render_cmd;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use radiosity::form_factor::{self, MethodSettings, Occluders, METHOD_NAMES};
@@ -22,6 +23,12 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Solve the scene and render an image (the main job).
+    Render(render_cmd::RenderArgs),
+    /// Solve the scene and write each object's radiosity as JSON.
+    Solve(render_cmd::SolveCmdArgs),
+    /// Solve the scene and export the lit element mesh (PLY).
+    Export(render_cmd::ExportArgs),
     /// View (form) factors between objects or elements.
     ViewFactors(ViewFactorsArgs),
     /// Summary of a scene: objects, surfaces, triangles, area, emitters, bounds.
@@ -118,6 +125,9 @@ struct InfoArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Render(a) => render_cmd::render_cmd(a),
+        Command::Solve(a) => render_cmd::solve_cmd(a),
+        Command::Export(a) => render_cmd::export_cmd(a),
         Command::ViewFactors(a) => view_factors(a),
         Command::Info(a) => info(a),
     };
@@ -130,7 +140,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn load_scene(name: &str, quiet: bool) -> radiosity::Result<Scene> {
+pub(crate) fn load_scene(name: &str, quiet: bool) -> radiosity::Result<Scene> {
     let scene = Scene::load(name)?;
     if !quiet {
         for w in &scene.warnings {

@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod ids;
 pub mod io;
 pub mod mesh;
+pub mod pipeline;
 pub mod progress;
 pub mod render;
 pub mod sampling;

@@ -1,0 +1,424 @@
+//! `render`, `solve` and `export`: the main job and its siblings.
+
+use crate::progress::Bar;
+use clap::Args;
+use glam::DVec3;
+use radiosity::form_factor::METHOD_NAMES;
+use radiosity::io::{self, Display, Tonemap};
+use radiosity::pipeline::{self, Quality, SolveOptions, Timings};
+use radiosity::render::{self, RenderParams, Shading};
+use radiosity::solve::SolverKind;
+use radiosity::{Camera, Error, MeshParams, Result, Scene};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Options shared by every command that solves.
+#[derive(Args, Debug, Clone)]
+pub struct SolveArgs {
+    /// A scene file (.obj) or a built-in scene name (cornell).
+    #[arg(default_value = "cornell")]
+    pub scene: String,
+    /// Solver: direct, jacobi, gauss-seidel, southwell.
+    #[arg(long, default_value = "gauss-seidel")]
+    pub solver: String,
+    /// Form-factor method.
+    #[arg(long, default_value = "exact", value_parser = clap::builder::PossibleValuesParser::new(METHOD_NAMES))]
+    pub form_factors: String,
+    /// Longest element edge, in scene units (overrides the quality's mesh).
+    #[arg(long, value_name = "L", conflicts_with = "elements")]
+    pub max_edge: Option<f64>,
+    /// About this many elements (overrides the quality's mesh).
+    #[arg(long, value_name = "N")]
+    pub elements: Option<usize>,
+    /// Quality preset: mesh size, visibility samples, tolerance, image samples.
+    #[arg(long, default_value = "default", value_parser = ["preview", "default", "high"])]
+    pub quality: String,
+    /// Stop when the relative residual (southwell: unshot power fraction) is below this.
+    #[arg(long)]
+    pub tolerance: Option<f64>,
+    /// Most solver steps.
+    #[arg(long, default_value_t = 1000)]
+    pub max_iterations: usize,
+    /// Overrelaxation factor in (0, 2); 1 is off.
+    #[arg(long, default_value_t = 1.0)]
+    pub overrelaxation: f64,
+    /// Visibility samples per element side (overrides the quality's).
+    #[arg(long)]
+    pub rays: Option<usize>,
+    /// Seed of every random sample.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Write phase timings, counts and solver statistics to this JSON file.
+    #[arg(long, value_name = "FILE.json")]
+    pub stats: Option<PathBuf>,
+    /// No progress bars and no summary line.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+impl SolveArgs {
+    fn quality(&self) -> Result<Quality> {
+        Quality::from_name(&self.quality)
+    }
+
+    fn options(&self) -> Result<SolveOptions> {
+        let q = self.quality()?;
+        let mut o = SolveOptions::for_quality(q);
+        if let Some(l) = self.max_edge {
+            o.mesh = MeshParams::MaxEdge(l);
+        } else if let Some(n) = self.elements {
+            o.mesh = MeshParams::Elements(n);
+        }
+        o.method = self.form_factors.clone();
+        o.solver = self.solver.parse::<SolverKind>()?;
+        if let Some(t) = self.tolerance {
+            o.solve.tolerance = t;
+        }
+        o.solve.max_iterations = self.max_iterations;
+        o.solve.overrelaxation = self.overrelaxation;
+        if let Some(r) = self.rays {
+            if r == 0 {
+                return Err(Error::InvalidArgument("--rays must be at least 1".into()));
+            }
+            o.settings.exact.rays_per_side = r;
+            o.settings.adaptive.rays_per_side = r;
+        }
+        o.settings.exact.seed = self.seed;
+        o.settings.adaptive.seed = self.seed;
+        Ok(o)
+    }
+}
+
+fn set_threads(n: Option<usize>) -> Result<()> {
+    if let Some(n) = n {
+        if n == 0 {
+            return Err(Error::InvalidArgument(
+                "--threads must be at least 1".into(),
+            ));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| Error::InvalidArgument(format!("--threads: {e}")))?;
+    }
+    Ok(())
+}
+
+struct Run {
+    scene: Scene,
+    solved: pipeline::Solved,
+    bar: Bar,
+    start: Instant,
+}
+
+fn run_solve(a: &SolveArgs) -> Result<Run> {
+    set_threads(a.threads)?;
+    let start = Instant::now();
+    let opts = a.options()?;
+    let t = Instant::now();
+    let scene = crate::load_scene(&a.scene, a.quiet)?;
+    let load = t.elapsed().as_secs_f64();
+    let bar = Bar::new(a.quiet);
+    let mut solved = pipeline::solve_scene(&scene, &opts, &bar)?;
+    solved.timings.load = load;
+    if !a.quiet && !solved.solution.converged {
+        eprintln!(
+            "warning: {} stopped after {} steps at residual {:.2e} (tolerance {:.1e})",
+            solved.solution.solver,
+            solved.solution.iterations,
+            solved.solution.residual,
+            opts.solve.tolerance
+        );
+    }
+    Ok(Run {
+        scene,
+        solved,
+        bar,
+        start,
+    })
+}
+
+fn stats_json(run: &Run, timings: &Timings, extra: serde_json::Value) -> serde_json::Value {
+    let s = &run.solved;
+    let mut v = serde_json::json!({
+        "timings_s": timings,
+        "total_s": run.start.elapsed().as_secs_f64(),
+        "elements": s.mesh.len(),
+        "surfaces": run.scene.surfaces.len(),
+        "shadow_rays": s.shadow_rays,
+        "stored_matrix": s.stored_matrix,
+        "solver": s.solution.solver,
+        "iterations": s.solution.iterations,
+        "residual": s.solution.residual,
+        "converged": s.solution.converged,
+        "residual_history": s.solution.history,
+    });
+    if let (Some(obj), serde_json::Value::Object(more)) = (v.as_object_mut(), extra) {
+        obj.extend(more);
+    }
+    v
+}
+
+fn write_json(path: &std::path::Path, v: &serde_json::Value) -> Result<()> {
+    io::write_atomic(path, |w| serde_json::to_writer_pretty(&mut *w, v))
+}
+
+fn summary(run: &Run, what: &str, timings: &Timings) {
+    let s = &run.solved;
+    eprintln!(
+        "{what}: {} elements, {} {} steps (residual {:.1e}), form factors {:.2} s, solve {:.2} s{}, total {:.2} s",
+        s.mesh.len(),
+        s.solution.solver,
+        s.solution.iterations,
+        s.solution.residual,
+        timings.form_factors,
+        timings.solve,
+        if timings.render > 0.0 { format!(", render {:.2} s", timings.render) } else { String::new() },
+        run.start.elapsed().as_secs_f64()
+    );
+}
+
+fn parse_vec3(s: &str) -> std::result::Result<DVec3, String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 3 {
+        return Err(format!("expected x,y,z, got '{s}'"));
+    }
+    let mut v = [0.0; 3];
+    for (k, p) in parts.iter().enumerate() {
+        v[k] = p
+            .trim()
+            .parse::<f64>()
+            .map_err(|_| format!("'{p}' is not a number"))?;
+        if !v[k].is_finite() {
+            return Err(format!("'{p}' is not finite"));
+        }
+    }
+    Ok(DVec3::from_array(v))
+}
+
+/// `radiosity render`.
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub solve: SolveArgs,
+    /// Output image: .png (tone mapped), .exr, .hdr or .pfm (linear radiance).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Image width, pixels.
+    #[arg(long, default_value_t = 512)]
+    pub width: usize,
+    /// Image height, pixels.
+    #[arg(long, default_value_t = 512)]
+    pub height: usize,
+    /// Samples per pixel (default: the quality's).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Camera position x,y,z.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub camera_origin: Option<DVec3>,
+    /// Point the camera looks at x,y,z.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub camera_target: Option<DVec3>,
+    /// Camera up direction x,y,z.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub camera_up: Option<DVec3>,
+    /// Horizontal field of view, degrees.
+    #[arg(long)]
+    pub fov: Option<f64>,
+    /// Exposure in EV (default: automatic from the mean log luminance).
+    #[arg(long, allow_hyphen_values = true)]
+    pub exposure: Option<f64>,
+    /// Tone curve for PNG.
+    #[arg(long, default_value = "aces", value_parser = ["linear", "reinhard", "aces"])]
+    pub tonemap: String,
+    /// Smooth (Gouraud) or flat (constant elements) shading.
+    #[arg(long, default_value = "smooth", value_parser = ["smooth", "flat"])]
+    pub shading: String,
+}
+
+fn camera_for(a: &RenderArgs, scene: &Scene) -> Result<Camera> {
+    let base = match scene.camera {
+        Some(c) => c,
+        None => {
+            if a.camera_origin.is_none() || a.camera_target.is_none() {
+                let b = scene
+                    .bounds()
+                    .ok_or_else(|| Error::InvalidArgument("the scene is empty".into()))?;
+                let cam = render::auto_camera(&b, a.width as f64 / a.height.max(1) as f64);
+                if !a.solve.quiet {
+                    eprintln!(
+                        "note: {} has no camera; using an automatic view of its bounds (set \
+                         --camera-origin, --camera-target, --camera-up, --fov to choose one)",
+                        scene.source
+                    );
+                }
+                cam
+            } else {
+                Camera {
+                    origin: DVec3::ZERO,
+                    target: DVec3::Z,
+                    up: DVec3::Y,
+                    fov_deg: 40.0,
+                }
+            }
+        }
+    };
+    Ok(Camera {
+        origin: a.camera_origin.unwrap_or(base.origin),
+        target: a.camera_target.unwrap_or(base.target),
+        up: a.camera_up.unwrap_or(base.up),
+        fov_deg: a.fov.unwrap_or(base.fov_deg),
+    })
+}
+
+/// Runs `radiosity render`.
+pub fn render_cmd(a: RenderArgs) -> Result<()> {
+    // Check the output and camera before the long work.
+    io::ImageFormat::from_path(&a.output)?;
+    let display = Display {
+        exposure: a.exposure,
+        tonemap: Tonemap::from_name(&a.tonemap)?,
+    };
+    let shading = Shading::from_name(&a.shading)?;
+    let run = run_solve(&a.solve)?;
+    let mut timings = run.solved.timings;
+    let t = Instant::now();
+    let vis = pipeline::element_visibility(&run.solved.mesh);
+    timings.bvh += t.elapsed().as_secs_f64();
+    let params = RenderParams {
+        width: a.width,
+        height: a.height,
+        spp: a.spp.unwrap_or(a.solve.quality()?.spp()),
+        camera: camera_for(&a, &run.scene)?,
+        shading,
+        seed: a.solve.seed,
+    };
+    let t = Instant::now();
+    let image = render::render(
+        &run.solved.mesh,
+        &vis,
+        &run.solved.solution.b,
+        &params,
+        &run.bar,
+    )?;
+    image.write(&a.output, &display)?;
+    timings.render = t.elapsed().as_secs_f64();
+    if let Some(p) = &a.solve.stats {
+        let extra = serde_json::json!({
+            "width": a.width, "height": a.height, "spp": params.spp,
+            "primary_rays": (a.width * a.height) as u64 * params.spp as u64,
+        });
+        write_json(p, &stats_json(&run, &timings, extra))?;
+    }
+    if !a.solve.quiet {
+        summary(&run, &format!("rendered {}", a.output.display()), &timings);
+    }
+    Ok(())
+}
+
+/// `radiosity solve`.
+#[derive(Args, Debug)]
+pub struct SolveCmdArgs {
+    #[command(flatten)]
+    pub solve: SolveArgs,
+    /// Output JSON: each object's area-mean radiosity and the statistics.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Add every element's radiosity.
+    #[arg(long)]
+    pub per_element: bool,
+}
+
+/// Runs `radiosity solve`.
+pub fn solve_cmd(a: SolveCmdArgs) -> Result<()> {
+    let run = run_solve(&a.solve)?;
+    let timings = run.solved.timings;
+    let objects = pipeline::object_radiosity(&run.solved.mesh, &run.solved.solution.b);
+    let mut v = serde_json::json!({
+        "objects": objects,
+        "stats": stats_json(&run, &timings, serde_json::json!({})),
+    });
+    if a.per_element {
+        let mesh = &run.solved.mesh;
+        let elements: Vec<_> = (0..mesh.len())
+            .map(|e| {
+                let id = radiosity::ElementId::from(e);
+                serde_json::json!({
+                    "object": mesh.objects[mesh.object(id).index()].name,
+                    "area": mesh.area[e],
+                    "centroid": mesh.centroid[e].to_array(),
+                    "radiosity": run.solved.solution.b[e].to_array(),
+                })
+            })
+            .collect();
+        v["elements"] = serde_json::Value::Array(elements);
+    }
+    write_json(&a.output, &v)?;
+    if let Some(p) = &a.solve.stats {
+        write_json(p, &stats_json(&run, &timings, serde_json::json!({})))?;
+    }
+    if !a.solve.quiet {
+        summary(&run, &format!("solved -> {}", a.output.display()), &timings);
+    }
+    Ok(())
+}
+
+/// `radiosity export`.
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    #[command(flatten)]
+    pub solve: SolveArgs,
+    /// Output mesh: .ply with per-vertex linear radiosity and 8-bit display colours.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Write ASCII PLY instead of binary.
+    #[arg(long)]
+    pub ascii: bool,
+    /// Exposure in EV for the display colours (default: automatic).
+    #[arg(long, allow_hyphen_values = true)]
+    pub exposure: Option<f64>,
+    /// Tone curve for the display colours.
+    #[arg(long, default_value = "aces", value_parser = ["linear", "reinhard", "aces"])]
+    pub tonemap: String,
+}
+
+/// Runs `radiosity export`.
+pub fn export_cmd(a: ExportArgs) -> Result<()> {
+    match a.output.extension().and_then(|e| e.to_str()) {
+        Some("ply") => {}
+        _ => {
+            return Err(Error::InvalidArgument(format!(
+                "{}: unsupported mesh format (supported: .ply)",
+                a.output.display()
+            )))
+        }
+    }
+    let display = Display {
+        exposure: a.exposure,
+        tonemap: Tonemap::from_name(&a.tonemap)?,
+    };
+    let run = run_solve(&a.solve)?;
+    let format = if a.ascii {
+        io::PlyFormat::Ascii
+    } else {
+        io::PlyFormat::Binary
+    };
+    io::write_ply(
+        &a.output,
+        &run.solved.mesh,
+        &run.solved.solution.b,
+        format,
+        &display,
+    )?;
+    let timings = run.solved.timings;
+    if let Some(p) = &a.solve.stats {
+        write_json(p, &stats_json(&run, &timings, serde_json::json!({})))?;
+    }
+    if !a.solve.quiet {
+        summary(&run, &format!("exported {}", a.output.display()), &timings);
+    }
+    Ok(())
+}
