@@ -97,10 +97,7 @@ fn closed_cube_rows_sum_to_one_and_reciprocity_holds() {
                 }
             }
         }
-        assert!(
-            worst_recip < 1e-6,
-            "{name}: reciprocity error {worst_recip}"
-        );
+        assert!(worst_recip < 1e-6, "{name}: reciprocity error {worst_recip}");
     }
 }
 
@@ -109,8 +106,7 @@ fn rows_and_matrix_agree_and_columns_follow_reciprocity() {
     let scene = testing::cornell_box();
     let mesh = Mesh::subdivide(&scene, MeshParams::Elements(150)).unwrap();
     let occ = Occluders::from_mesh(&mesh);
-    let method =
-        form_factor::method_by_name("exact", &mesh, &occ, &MethodSettings::default()).unwrap();
+    let method = form_factor::method_by_name("exact", &mesh, &occ, &MethodSettings::default()).unwrap();
     let m = method.matrix(LIMIT, &NoProgress).unwrap();
     let mut row = vec![0.0f32; mesh.len()];
     let mut col = vec![0.0f32; mesh.len()];
@@ -118,18 +114,12 @@ fn rows_and_matrix_agree_and_columns_follow_reciprocity() {
         method.row(ElementId::from(i), &mut row);
         for j in 0..mesh.len() {
             let want = m.get(i, j);
-            assert!(
-                (row[j] - want).abs() <= 1e-6 * want.abs().max(1e-6),
-                "{i} {j}"
-            );
+            assert!((row[j] - want).abs() <= 1e-6 * want.abs().max(1e-6), "{i} {j}");
         }
         method.column(ElementId::from(i), &mut col);
         for j in 0..mesh.len() {
             let want = m.get(j, i);
-            assert!(
-                (col[j] - want).abs() <= 1e-5 * want.abs().max(1e-6),
-                "{j} {i}"
-            );
+            assert!((col[j] - want).abs() <= 1e-5 * want.abs().max(1e-6), "{j} {i}");
         }
     }
 }
@@ -145,15 +135,10 @@ fn back_facing_and_coplanar_pairs_give_zero() {
     let mesh = Mesh::subdivide(&scene, MeshParams::Coarse).unwrap();
     let occ = Occluders::from_mesh(&mesh);
     for name in METHOD_NAMES {
-        let method =
-            form_factor::method_by_name(name, &mesh, &occ, &MethodSettings::default()).unwrap();
+        let method = form_factor::method_by_name(name, &mesh, &occ, &MethodSettings::default()).unwrap();
         let m = method.matrix(LIMIT, &NoProgress).unwrap();
         assert_eq!(m.get(0, 1), 0.0, "{name}: coplanar");
-        assert_eq!(
-            m.get(0, 2),
-            0.0,
-            "{name}: c faces away from a (its back is towards a)"
-        );
+        assert_eq!(m.get(0, 2), 0.0, "{name}: c faces away from a (its back is towards a)");
         assert_eq!(m.get(2, 0), 0.0, "{name}");
     }
 }
@@ -207,22 +192,12 @@ fn occluded_plates_match_independent_integration() {
         ("receiver", rect_z(0.0, 1.0, 0.0, 1.0, 1.0, false), grey()),
         (
             "blocker",
-            rect_z(
-                0.5 - side / 2.0,
-                0.5 + side / 2.0,
-                0.5 - side / 2.0,
-                0.5 + side / 2.0,
-                0.5,
-                true,
-            ),
+            rect_z(0.5 - side / 2.0, 0.5 + side / 2.0, 0.5 - side / 2.0, 0.5 + side / 2.0, 0.5, true),
             grey(),
         ),
     ]);
     assert!(reference > 0.1 && reference < 0.19982, "{reference}");
-    for (params, tol) in [
-        (MeshParams::MaxEdge(0.05), 1e-3),
-        (MeshParams::MaxEdge(0.1), 1e-3),
-    ] {
+    for (params, tol) in [(MeshParams::MaxEdge(0.05), 1e-3), (MeshParams::MaxEdge(0.1), 1e-3)] {
         let mesh = Mesh::subdivide(&scene, params).unwrap();
         let occ = Occluders::from_mesh(&mesh);
         let mut settings = MethodSettings::default();
@@ -233,10 +208,7 @@ fn occluded_plates_match_independent_integration() {
         let g = group_matrix_by_object(&m, &mesh);
         let got = g.matrix[0][1];
         let rel = (got - reference).abs() / reference;
-        assert!(
-            rel < tol,
-            "{params:?}: got {got}, reference {reference}, rel {rel}"
-        );
+        assert!(rel < tol, "{params:?}: got {got}, reference {reference}, rel {rel}");
     }
 }
 

@@ -23,8 +23,8 @@
 //!   for the closed form of the general case, not used here). See `analytic/contour.rs`.
 //! - Well-separated pairs (`(R_p + R_q) / D <` [`CUBATURE_MAX_RATIO`], `R` the centroid-to-vertex
 //!   radii, `D` the centroid distance): Gauss product cubature of the point kernel
-//!   `cos_p cos_q / (pi r^2)` with an order (2..8 points per direction) chosen from that ratio by
-//!   a table calibrated against the contour integral for <= 1e-11 relative error (the test
+//!   `cos_p cos_q / (pi r^2)` with an order (3..6 points per direction) chosen from that ratio by
+//!   a table calibrated against the contour integral for <= 1e-9 relative error (the test
 //!   `cubature_order_table_meets_its_bound` re-checks it). See `analytic/cubature.rs`.
 //! - Point to polygon: Lambert's contour formula
 //!   `F = (1/2pi) sum_k gamma_k n . (R_k x R_k+1) / |R_k x R_k+1|` (signed so that a polygon in
@@ -32,8 +32,9 @@
 //!
 //! ## Accuracy and cost
 //!
-//! Relative error <= 1e-10 in every configuration tested (analytic Howell catalogue cases C-11,
-//! C-14, C-41, B-3 to ~1e-13; touching and nearly touching pairs against refined quadrature).
+//! Relative error <= 1e-9 for well-separated pairs (by the cubature table) and ~1e-13 for the
+//! contour integral (analytic Howell catalogue cases C-11, C-14, C-41, B-3; touching and nearly
+//! touching pairs against refined quadrature).
 //! Cost: tens of nanoseconds to ~1 microsecond per well-separated pair depending on the ratio,
 //! a few microseconds per adjacent pair (all edges parallel or orthogonal), tens of
 //! microseconds for adjacent pairs with skew edges.
@@ -59,9 +60,11 @@ pub const CUBATURE_MAX_RATIO: f64 = 0.5;
 /// integral. Calibrated for a relative error below 1e-11 (see the tests).
 pub fn cubature_order(ratio: f64) -> Option<usize> {
     // Largest ratio for each order: measured worst relative errors over 300 random
-    // triangle/quad pairs per ratio (test `calibrate_cubature_orders`) stay below 1e-10 there
-    // (order 5 at 0.1: 8e-11; 6 at 0.25: 4e-11; 7 at 0.4: 2e-11; 8 at 0.5: 5e-12).
-    const TABLE: [(f64, usize); 5] = [(0.012, 4), (0.1, 5), (0.25, 6), (0.4, 7), (0.5, 8)];
+    // triangle/quad pairs per ratio (test `calibrate_cubature_orders`, release build) stay
+    // below 1e-9 there (order 3 at 0.03: 9e-11; 4 at 0.15: 4e-10; 5 at 0.35: 7e-10; 6 at 0.5:
+    // 4e-10). 1e-9 keeps closed-enclosure row sums within 1e-8 of 1 at a quarter of the cost
+    // of a 1e-10 table (the order-6 rule costs 1,296 kernel evaluations, order 4 costs 256).
+    const TABLE: [(f64, usize); 4] = [(0.03, 3), (0.15, 4), (0.35, 5), (0.5, 6)];
     TABLE
         .iter()
         .find(|(r, _)| ratio <= *r)
@@ -397,12 +400,12 @@ mod tests {
     fn cubature_order_table_meets_its_bound() {
         // At each table threshold, the default path against the most accurate reference.
         let mut rng = Rng::new(11);
-        for &ratio in &[0.012, 0.1, 0.25, 0.4, 0.49] {
+        for &ratio in &[0.03, 0.15, 0.35, 0.49] {
             for _ in 0..40 {
                 let (p, q) = random_pair(&mut rng, ratio);
                 let g = reference(&p, &q);
                 let e = (polygon_to_polygon(&p, &q) - g).abs() / g;
-                assert!(e < 1e-10, "ratio {ratio}: rel error {e:e}");
+                assert!(e < 1e-9, "ratio {ratio}: rel error {e:e}");
             }
         }
     }
