@@ -1,0 +1,499 @@
+//! The BVH behind [`super::Visibility`]: an 8-wide compressed BVH (CWBVH, Ylitie, Karras &
+//! Laine 2017) built with obvhs (PLOC, Meister & Bittner 2018, plus parallel reinsertion,
+//! Meister & Bittner 2017), traversed by our own loop.
+//!
+//! - Build: triangle boxes padded by `4e-6 x` the scene's coordinate scale (so that f32 rounding
+//!   in the quantised node test can never cull a box the ray touches), PLOC with search radius
+//!   "medium", reinsertion ratio 0.05, up to 3 triangles per leaf; parallel where obvhs is. The
+//!   triangles are then stored in leaf order (36 bytes each, plus id) so that a leaf's triangles
+//!   are contiguous.
+//! - Node test: all 8 children at once from the 8-bit quantised planes, written as plain 8-lane
+//!   loops that LLVM turns into AVX2 code inside `#[target_feature(enable = "avx2,fma")]`
+//!   wrappers chosen at run time (portable code path otherwise). The far distance is scaled by
+//!   `1 + 2 gamma(3)` (Ize 2013) so the box test is conservative.
+//! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis.
+//! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
+//!   trees spill to a `Vec` that only allocates when used).
+//! - Triangles with a non-finite f32 coordinate are left out of the tree (never hit, never
+//!   reported).
+
+use super::tri::{intersect_k, pack, PreparedRay};
+use glam::{DVec3, DVec4};
+use obvhs::{
+    aabb::Aabb,
+    bvh2::reinsertion::ReinsertionOptimizer,
+    cwbvh::{bvh2_to_cwbvh::bvh2_to_cwbvh, node::CwBvhNode},
+    ploc::{PlocBuilder, PlocSearchDistance, SortPrecision},
+};
+use rayon::prelude::*;
+
+/// `1 + 2 gamma(3)` rounded up (Ize, "Robust BVH Ray Traversal", JCGT 2013).
+const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
+
+/// Compressed wide BVH with leaf-ordered triangles.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Bvh {
+    nodes: Vec<CwBvhNode>,
+    /// Triangles in leaf order.
+    tris: Vec<[f32; 9]>,
+    /// Ids in leaf order.
+    ids: Vec<u32>,
+    /// Leaf order -> build-input index.
+    orig: Vec<u32>,
+    /// The input triangles (build-input order), for the exact convex-region test.
+    tris64: Vec<[DVec3; 3]>,
+    /// Whether the AVX2 + FMA code path is used.
+    simd: bool,
+}
+
+/// Closest-hit record in leaf order.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LeafHit {
+    pub prim: u32,
+    pub t: f32,
+    pub u: f32,
+    pub v: f32,
+}
+
+impl Bvh {
+    /// Builds over `triangles` with `ids` (same length; a missing id reads as `u32::MAX`).
+    pub fn build(triangles: &[[DVec3; 3]], ids: &[u32]) -> Bvh {
+        let simd = detect_simd();
+        let tris64 = triangles.to_vec();
+        let packed: Vec<[f32; 9]> = triangles.par_iter().map(pack).collect();
+        let keep: Vec<u32> = (0..packed.len() as u32)
+            .filter(|&k| packed[k as usize].iter().all(|c| c.is_finite()))
+            .collect();
+        if keep.is_empty() {
+            return Bvh {
+                tris64,
+                simd,
+                ..Default::default()
+            };
+        }
+        let mut scale = 0.0f32;
+        for &k in &keep {
+            for c in packed[k as usize] {
+                scale = scale.max(c.abs());
+            }
+        }
+        let pad = scale * 4e-6 + f32::MIN_POSITIVE;
+        let aabbs: Vec<Aabb> = keep
+            .par_iter()
+            .map(|&k| {
+                let t = &packed[k as usize];
+                let a = glam::Vec3A::new(t[0], t[1], t[2]);
+                let b = glam::Vec3A::new(t[3], t[4], t[5]);
+                let c = glam::Vec3A::new(t[6], t[7], t[8]);
+                Aabb::new(a.min(b).min(c) - pad, a.max(b).max(c) + pad)
+            })
+            .collect();
+        let mut bvh2 = PlocBuilder::with_capacity(aabbs.len()).build(
+            PlocSearchDistance::Medium,
+            &aabbs,
+            (0..aabbs.len() as u32).collect(),
+            SortPrecision::U64,
+            3,
+        );
+        ReinsertionOptimizer::default().run(&mut bvh2, 0.05, None);
+        let cw = bvh2_to_cwbvh(&bvh2, 3, true, false);
+        let orig: Vec<u32> = cw
+            .primitive_indices
+            .iter()
+            .map(|&p| keep[p as usize])
+            .collect();
+        let tris = orig.iter().map(|&k| packed[k as usize]).collect();
+        let ids = orig
+            .iter()
+            .map(|&k| ids.get(k as usize).copied().unwrap_or(u32::MAX))
+            .collect();
+        Bvh {
+            nodes: cw.nodes,
+            tris,
+            ids,
+            orig,
+            tris64,
+            simd,
+        }
+    }
+
+    /// Build-input index of leaf-order primitive `p`.
+    #[inline]
+    pub fn orig(&self, p: u32) -> u32 {
+        self.orig[p as usize]
+    }
+
+    /// Id of leaf-order primitive `p`.
+    #[inline]
+    pub fn id(&self, p: u32) -> u32 {
+        self.ids[p as usize]
+    }
+
+    // ---- ray queries -------------------------------------------------------------------------
+
+    #[inline(always)]
+    fn occluded_inline(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        match r.kz {
+            0 => self.traverse::<0, true>(r, ignore).is_some(),
+            1 => self.traverse::<1, true>(r, ignore).is_some(),
+            _ => self.traverse::<2, true>(r, ignore).is_some(),
+        }
+    }
+
+    #[inline(always)]
+    fn closest_inline(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let ig = [ignore, ignore];
+        match r.kz {
+            0 => self.traverse::<0, false>(r, ig),
+            1 => self.traverse::<1, false>(r, ig),
+            _ => self.traverse::<2, false>(r, ig),
+        }
+    }
+
+    /// Any hit (`ANY`) or closest hit along `r`, skipping triangles whose id is in `ignore`.
+    #[inline(always)]
+    fn traverse<const KZ: usize, const ANY: bool>(
+        &self,
+        r: &PreparedRay,
+        ignore: [u32; 2],
+    ) -> Option<LeafHit> {
+        let oct_inv4 = (if r.inv[0] < 0.0 { 0 } else { 0x0404_0404 })
+            | (if r.inv[1] < 0.0 { 0 } else { 0x0202_0202 })
+            | (if r.inv[2] < 0.0 { 0 } else { 0x0101_0101 });
+        let mut stack = Stack::new();
+        // A group is (base index, bits): high byte = hit internal children, low 24 bits =
+        // imask (node groups) or hit triangles (triangle groups).
+        let mut current: (u32, u32) = (0, 0x8000_0000);
+        let mut prims: (u32, u32) = (0, 0);
+        let mut best: Option<LeafHit> = None;
+        let mut tmax = r.tmax;
+        loop {
+            while prims.1 != 0 {
+                let local = 31 - prims.1.leading_zeros();
+                prims.1 &= !(1u32 << local);
+                let p = prims.0 + local;
+                let id = self.ids[p as usize];
+                if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
+                    continue;
+                }
+                if let Some((t, u, v)) = intersect_k::<KZ>(r, &self.tris[p as usize], tmax) {
+                    best = Some(LeafHit { prim: p, t, u, v });
+                    if ANY {
+                        return best;
+                    }
+                    tmax = t;
+                }
+            }
+            if current.1 & 0xff00_0000 != 0 {
+                let hits = current.1;
+                let child_offset = 31 - hits.leading_zeros();
+                current.1 &= !(1u32 << child_offset);
+                if current.1 & 0xff00_0000 != 0 {
+                    stack.push(current);
+                }
+                let slot = (child_offset - 24) ^ (oct_inv4 & 0xff);
+                let rel = (hits & !(0xffff_ffffu32 << slot)).count_ones();
+                let node = &self.nodes[(current.0 + rel) as usize];
+                let hm = node_hitmask(node, r, oct_inv4, tmax);
+                current = (node.child_base_idx, (hm & 0xff00_0000) | node.imask as u32);
+                prims = (node.primitive_base_idx, hm & 0x00ff_ffff);
+            } else {
+                current = (0, 0);
+            }
+            if prims.1 == 0 && current.1 & 0xff00_0000 == 0 {
+                match stack.pop() {
+                    Some(g) => current = g,
+                    None => break,
+                }
+            }
+        }
+        best
+    }
+
+    pub fn occluded(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd {
+            // SAFETY: `simd` is true only when AVX2 and FMA were detected at run time.
+            #[allow(unsafe_code)]
+            return unsafe { occluded_avx2(self, r, ignore) };
+        }
+        self.occluded_inline(r, ignore)
+    }
+
+    pub fn closest(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd {
+            // SAFETY: `simd` is true only when AVX2 and FMA were detected at run time.
+            #[allow(unsafe_code)]
+            return unsafe { closest_avx2(self, r, ignore) };
+        }
+        self.closest_inline(r, ignore)
+    }
+
+    /// Occlusion for a run of rays (one call per rayon task).
+    pub fn occluded_chunk(&self, rays: &[super::Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd {
+            // SAFETY: `simd` is true only when AVX2 and FMA were detected at run time.
+            #[allow(unsafe_code)]
+            return unsafe { occluded_chunk_avx2(self, rays, ignore, out) };
+        }
+        occluded_chunk_inline(self, rays, ignore, out)
+    }
+
+    /// Closest hits for a run of rays (one call per rayon task).
+    pub fn closest_chunk(&self, rays: &[super::Ray], ignore: &[u32], out: &mut [Option<LeafHit>]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd {
+            // SAFETY: `simd` is true only when AVX2 and FMA were detected at run time.
+            #[allow(unsafe_code)]
+            return unsafe { closest_chunk_avx2(self, rays, ignore, out) };
+        }
+        closest_chunk_inline(self, rays, ignore, out)
+    }
+
+    // ---- convex-region query -----------------------------------------------------------------
+
+    /// Calls `visit(build_index)` for every kept triangle not ignored and not entirely outside one
+    /// plane, until `visit` returns `true` (stop). Returns whether it stopped.
+    pub fn convex(
+        &self,
+        planes: &[DVec4],
+        ignore: [u32; 2],
+        mut visit: impl FnMut(u32) -> bool,
+    ) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let outside_box = |lo: DVec3, hi: DVec3| {
+            planes.iter().any(|pl| {
+                let n = pl.truncate();
+                let x = DVec3::select(n.cmpge(DVec3::ZERO), hi, lo);
+                n.dot(x) + pl.w < 0.0
+            })
+        };
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(ni) = stack.pop() {
+            let node = &self.nodes[ni as usize];
+            let e = DVec3::new(
+                f32::from_bits((node.e[0] as u32) << 23) as f64,
+                f32::from_bits((node.e[1] as u32) << 23) as f64,
+                f32::from_bits((node.e[2] as u32) << 23) as f64,
+            );
+            let p = node.p.as_dvec3();
+            for ch in 0..8 {
+                if node.is_child_empty(ch) {
+                    continue;
+                }
+                let lo = p + e * DVec3::new(
+                    node.child_min_x[ch] as f64,
+                    node.child_min_y[ch] as f64,
+                    node.child_min_z[ch] as f64,
+                );
+                let hi = p + e * DVec3::new(
+                    node.child_max_x[ch] as f64,
+                    node.child_max_y[ch] as f64,
+                    node.child_max_z[ch] as f64,
+                );
+                if outside_box(lo, hi) {
+                    continue;
+                }
+                if !node.is_leaf(ch) {
+                    stack.push(node.child_node_index(ch));
+                    continue;
+                }
+                let (start, count) = node.child_primitives(ch);
+                for prim in start..start + count {
+                    let id = self.ids[prim as usize];
+                    if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
+                        continue;
+                    }
+                    let k = self.orig[prim as usize];
+                    if !triangle_outside(&self.tris64[k as usize], planes) && visit(k) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+/// Whether all three vertices are strictly outside one plane (`n.x + d < 0`).
+#[inline]
+pub(crate) fn triangle_outside(t: &[DVec3; 3], planes: &[DVec4]) -> bool {
+    planes.iter().any(|pl| {
+        let n = pl.truncate();
+        t.iter().all(|v| n.dot(*v) + pl.w < 0.0)
+    })
+}
+
+#[inline(always)]
+fn mx(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn mn(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// Hit mask of the 8 children of `node` (CWBVH encoding: internal children in the high byte by
+/// traversal priority, leaf triangles in the low 24 bits).
+#[inline(always)]
+fn node_hitmask(node: &CwBvhNode, r: &PreparedRay, oct_inv4: u32, tmax: f32) -> u32 {
+    let e = [
+        f32::from_bits((node.e[0] as u32) << 23),
+        f32::from_bits((node.e[1] as u32) << 23),
+        f32::from_bits((node.e[2] as u32) << 23),
+    ];
+    let ai = [e[0] * r.inv[0], e[1] * r.inv[1], e[2] * r.inv[2]];
+    let ao = [
+        (node.p.x - r.o[0]) * r.inv[0],
+        (node.p.y - r.o[1]) * r.inv[1],
+        (node.p.z - r.o[2]) * r.inv[2],
+    ];
+    let (nx, fx) = if r.inv[0] < 0.0 {
+        (&node.child_max_x, &node.child_min_x)
+    } else {
+        (&node.child_min_x, &node.child_max_x)
+    };
+    let (ny, fy) = if r.inv[1] < 0.0 {
+        (&node.child_max_y, &node.child_min_y)
+    } else {
+        (&node.child_min_y, &node.child_max_y)
+    };
+    let (nz, fz) = if r.inv[2] < 0.0 {
+        (&node.child_max_z, &node.child_min_z)
+    } else {
+        (&node.child_min_z, &node.child_max_z)
+    };
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    let cb = child_bits8.to_le_bytes();
+    let bi = bit_index8.to_le_bytes();
+    let mut hm = 0u32;
+    for i in 0..8 {
+        let tn = mx(
+            mx(nx[i] as f32 * ai[0] + ao[0], ny[i] as f32 * ai[1] + ao[1]),
+            mx(nz[i] as f32 * ai[2] + ao[2], 0.0),
+        );
+        let tf = mn(
+            mn(fx[i] as f32 * ai[0] + ao[0], fy[i] as f32 * ai[1] + ao[1]),
+            mn(fz[i] as f32 * ai[2] + ao[2], tmax),
+        ) * ROBUST;
+        let bits = (cb[i] as u32) << (bi[i] & 31);
+        hm |= if tn <= tf { bits } else { 0 };
+    }
+    hm
+}
+
+#[inline(always)]
+fn occluded_chunk_inline(bvh: &Bvh, rays: &[super::Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
+    for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
+        let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
+        *o = bvh.occluded_inline(&pr, *ig);
+    }
+}
+
+#[inline(always)]
+fn closest_chunk_inline(
+    bvh: &Bvh,
+    rays: &[super::Ray],
+    ignore: &[u32],
+    out: &mut [Option<LeafHit>],
+) {
+    for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
+        let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
+        *o = bvh.closest_inline(&pr, *ig);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn occluded_avx2(bvh: &Bvh, r: &PreparedRay, ignore: [u32; 2]) -> bool {
+    bvh.occluded_inline(r, ignore)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn closest_avx2(bvh: &Bvh, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+    bvh.closest_inline(r, ignore)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn occluded_chunk_avx2(bvh: &Bvh, rays: &[super::Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
+    occluded_chunk_inline(bvh, rays, ignore, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn closest_chunk_avx2(bvh: &Bvh, rays: &[super::Ray], ignore: &[u32], out: &mut [Option<LeafHit>]) {
+    closest_chunk_inline(bvh, rays, ignore, out)
+}
+
+fn detect_simd() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Traversal stack: 32 entries inline, spilling to a heap `Vec` (allocated only when used).
+struct Stack {
+    a: [(u32, u32); 32],
+    n: usize,
+    spill: Vec<(u32, u32)>,
+}
+
+impl Stack {
+    #[inline(always)]
+    fn new() -> Self {
+        Stack {
+            a: [(0, 0); 32],
+            n: 0,
+            spill: Vec::new(),
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, v: (u32, u32)) {
+        if self.n < 32 {
+            self.a[self.n] = v;
+            self.n += 1;
+        } else {
+            self.spill.push(v);
+        }
+    }
+
+    #[inline(always)]
+    fn pop(&mut self) -> Option<(u32, u32)> {
+        if let Some(v) = self.spill.pop() {
+            return Some(v);
+        }
+        if self.n == 0 {
+            return None;
+        }
+        self.n -= 1;
+        Some(self.a[self.n])
+    }
+}
