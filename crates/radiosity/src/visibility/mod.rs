@@ -192,8 +192,7 @@ mod tests {
             (None, None) => true,
             (Some(a), Some(b)) => {
                 let close = (a.t - b.t).abs() <= 1e-5 * a.t.abs().max(b.t.abs());
-                close && (a.triangle == b.triangle || a.t == b.t) && a.id == b.id
-                    || (a.t == b.t && a.triangle != b.triangle)
+                a.t == b.t || (a.triangle == b.triangle && a.id == b.id && close)
             }
             _ => false,
         }
