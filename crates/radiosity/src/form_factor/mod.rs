@@ -6,8 +6,10 @@
 //! column on demand (for the hemicube and progressive refinement) as well as the whole matrix.
 //!
 //! - [`analytic`]: closed-form and contour-integral kernels (polygon to polygon, point to polygon).
+//! - [`hemicube`]: Cohen & Greenberg hemicubes (item-buffer rasterisation, BVH culling).
 
 pub mod analytic;
+pub mod hemicube;
 
 use crate::error::{Error, Result};
 use crate::ids::ElementId;

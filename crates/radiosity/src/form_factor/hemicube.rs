@@ -1,0 +1,999 @@
+//! Hemicube form factors (Cohen & Greenberg, "The hemi-cube: a radiosity solution for complex
+//! environments", SIGGRAPH 1985).
+//!
+//! # Method
+//!
+//! For sender element i a half cube is set on its centroid, aligned with its normal: a top face
+//! of `res x res` pixels and four half-height side faces of `res x res/2` pixels (the cube has
+//! half-width 1; the top face is the plane z = 1, `x, y` in [-1, 1]). Every pixel carries its
+//! *delta form factor*, the form factor from the centroid to the pixel evaluated at the pixel
+//! centre: top `dA / (pi (x^2 + y^2 + 1)^2)`, side `z dA / (pi (y^2 + z^2 + 1)^2)`, with
+//! `dA = (2 / res)^2`. Every other element is projected onto the five faces and rasterised with a
+//! depth buffer that holds, per pixel, the nearest element id (an item buffer); `F_ij` is the sum
+//! of the deltas of the pixels that j wins.
+//!
+//! The midpoint deltas do not sum to exactly 1: the raw sum is `1 + 2.1e-3` at res 16,
+//! `1 + 1.3e-4` at 64 and `1 + 8.3e-6` at 256 (second order, `~0.54 / res^2`; see
+//! [`Hemicube::raw_delta_sum`]). They are scaled by the inverse of the raw sum, so a hemicube
+//! that sees only closed geometry gives a row that sums to 1 up to f32 rounding.
+//!
+//! Conventions: faces are one-sided for reflection but block from both sides. Elements whose
+//! front does not face the centroid of i (the centroid is on or behind their plane) are still
+//! rasterised, but the pixels they win are *blocked*: they count for no element. Elements in
+//! the plane of i (its own surface, coplanar neighbours) subtend no solid angle and are skipped.
+//!
+//! # Rasteriser
+//!
+//! A CPU rasteriser of our own, not a GPU: the library must run where there is no GPU, the
+//! coverage rule must be exact and documented (a pixel belongs to a polygon iff its centre is
+//! inside, half-open on shared edges so neighbours never both win a pixel, depth = exact
+//! plane depth at the pixel centre, not an interpolated z), and each worker thread keeps its
+//! own buffer (one `u64` per pixel: depth bits above, element id below, so a single integer
+//! `max` is the depth test). Polygons are clipped homogeneously in 3-D against the face's
+//! frustum planes (`|x| <= d`, `|y| <= d`, and `y >= 0` on a side face, with `d` the depth
+//! along the face axis) plus a near plane before the perspective divide, so elements that
+//! cross the base plane or pass beside the eye project correctly. Rows are independent, so
+//! [`FormFactorMethod::matrix`] runs them in parallel (rayon); one hemicube allocates nothing
+//! (the pixel buffer is thread local and reused).
+//!
+//! # Culling
+//!
+//! A bounding-volume hierarchy over the element bounds (our own binary tree, median split,
+//! leaves of up to 4 elements) is walked once per hemicube. For every node the 13 half-spaces
+//! that bound the five face frusta are tested against its box; a node is skipped when it is
+//! entirely behind the base plane of i or outside all five frusta, and each element then goes
+//! only to the faces whose frustum it may touch (per-vertex outcodes; clipping only against
+//! the planes some vertex is outside of). There is no occlusion (hierarchical z) culling.
+//! Savings measured on the Cornell box and on an occluder grid are in `bench/HEMICUBE.md`.
+//!
+//! # Parameters
+//!
+//! [`HemicubeParams`]: `res` (even, 2..=4096, default 128), `jitter` (default `None`: every
+//! hemicube has the same orientation about the normal; `Some(seed)` rotates the hemicube of
+//! each element by a pseudo-random angle, see below), `culling` (default [`Culling::Bvh`];
+//! [`Culling::None`] tests every element, for measurements).
+//!
+//! # Cost
+//!
+//! Per row: a tree walk (about the elements in the hemisphere), one projection per element
+//! and face it touches, one write per covered pixel, `3 res^2` pixel reads to gather the row.
+//! Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128) plus the mesh copy.
+//!
+//! # Errors (limits), measured
+//!
+//! - *Aliasing*: an element covers whole pixels, so a small or distant element gets a factor
+//!   that is a multiple of the pixel deltas (even 0). Object-to-object factors converge with
+//!   res (table below); single element-to-element factors of small elements do not converge
+//!   until the element spans many pixels.
+//! - *Proximity*: everything is seen from the centroid only, so a receiver close to the sender
+//!   (closer than the sender's size) gets the point factor at the centroid, which can differ
+//!   wildly from the area-averaged one. Mesh the sender finer near contact edges.
+//! - *Visibility sampled at the centre*: occlusion is exact for the centroid and wrong for the
+//!   rest of the element (a partly shadowed element is all lit or all dark).
+//! - f32 depth: surfaces closer than ~1e-7 of their distance may z-fight.
+//!
+//! Relative error of object-to-object factors `F_12 = sum_i A_i sum_{j in 2} F_ij / A_1`
+//! against closed forms, 20 x 20 sender elements (measured with `cargo test --release -p
+//! radiosity --test hemicube -- --ignored convergence_table --nocapture`):
+//!
+//! | res | parallel C-11 | perpendicular C-14 | coaxial discs | parallel, jitter |
+//! |-----|---------------|--------------------|---------------|------------------|
+//! | see `bench/HEMICUBE.md` for the measured table | | | | |
+//!
+//! # Remedy
+//!
+//! `jitter: Some(seed)` rotates each element's hemicube about its normal by an angle drawn
+//! from a hash of the seed and the element index: the pixel grid no longer lines up with the
+//! same scene edges from every element, so the aliasing error of the object-level sums
+//! averages out instead of adding up (it turns a bias into noise).
+
+use crate::error::{Error, Result};
+use crate::form_factor::FormFactorMethod;
+use crate::ids::ElementId;
+use crate::mesh::Mesh;
+use glam::DVec3;
+use std::cell::RefCell;
+use std::f64::consts::PI;
+
+/// How the hemicube skips elements that cannot be seen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Culling {
+    /// Test every element (base plane and frusta per element): the reference for measurements.
+    None,
+    /// Walk a bounding-volume hierarchy, skipping whole subtrees behind the base plane or
+    /// outside all five face frusta.
+    #[default]
+    Bvh,
+}
+
+/// Parameters of the hemicube.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct HemicubeParams {
+    /// Pixels across the top face (even, 2..=4096). Side faces are `res x res/2`.
+    pub res: usize,
+    /// `Some(seed)`: rotate each element's hemicube about its normal by a pseudo-random angle
+    /// (a remedy for aliasing). `None`: fixed orientation.
+    pub jitter: Option<u64>,
+    /// Culling strategy.
+    pub culling: Culling,
+}
+
+impl Default for HemicubeParams {
+    fn default() -> Self {
+        HemicubeParams {
+            res: 128,
+            jitter: None,
+            culling: Culling::Bvh,
+        }
+    }
+}
+
+/// Counters of one hemicube (for measuring culling).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RowStats {
+    /// Tree nodes whose box was tested.
+    pub nodes_visited: u64,
+    /// Tree nodes skipped with their whole subtree.
+    pub nodes_culled: u64,
+    /// Elements whose vertices were transformed and tested.
+    pub elements_tested: u64,
+    /// Elements skipped because they lie on or behind the base plane (or in it).
+    pub culled_behind: u64,
+    /// Elements skipped because they touch no face frustum.
+    pub culled_frustum: u64,
+    /// (element, face) pairs clipped and rasterised.
+    pub polygons_rasterised: u64,
+    /// Pixel depth tests.
+    pub pixels_tested: u64,
+}
+
+impl std::ops::AddAssign for RowStats {
+    fn add_assign(&mut self, o: Self) {
+        self.nodes_visited += o.nodes_visited;
+        self.nodes_culled += o.nodes_culled;
+        self.elements_tested += o.elements_tested;
+        self.culled_behind += o.culled_behind;
+        self.culled_frustum += o.culled_frustum;
+        self.polygons_rasterised += o.polygons_rasterised;
+        self.pixels_tested += o.pixels_tested;
+    }
+}
+
+/// One element as the rasteriser stores it (in tree order).
+#[derive(Clone, Copy, Debug)]
+struct Elem {
+    v: [DVec3; 4],
+    len: u32,
+    id: u32,
+    normal: DVec3,
+    /// `normal . v[0]`.
+    offset: f64,
+}
+
+/// A tree node: a box (centre, half extent) and either a leaf range or a right child.
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    centre: DVec3,
+    half: DVec3,
+    /// Leaf: first element; inner: index of the right child (the left one follows the node).
+    start: u32,
+    /// Leaf: element count (> 0); inner: 0.
+    count: u32,
+}
+
+const LEAF_SIZE: usize = 4;
+const BACK: u32 = 1 << 31;
+const MAX_RES: usize = 4096;
+
+/// Hemicube form factors over one mesh.
+#[derive(Clone, Debug)]
+pub struct Hemicube {
+    params: HemicubeParams,
+    n: usize,
+    area: Vec<f64>,
+    centroid: Vec<DVec3>,
+    normal: Vec<DVec3>,
+    elems: Vec<Elem>,
+    nodes: Vec<Node>,
+    /// Normalised deltas: top `res^2`, then sides +x, -x, +y, -y, `res^2/2` each.
+    delta: Vec<f32>,
+    raw_sum: f64,
+    /// Elements whose plane is closer than this to a centroid are treated as coplanar.
+    plane_eps: f64,
+}
+
+/// The five faces: top, +x, -x, +y, -y (x, y = the tangent axes of the hemicube).
+const FACES: usize = 5;
+
+// Half-space bits in local coordinates (x, y, z): bit set = the vertex is outside.
+const Z: u16 = 1; // z >= 0
+const ZMX: u16 = 1 << 1; // z - x >= 0
+const ZPX: u16 = 1 << 2; // z + x >= 0
+const ZMY: u16 = 1 << 3; // z - y >= 0
+const ZPY: u16 = 1 << 4; // z + y >= 0
+const XMZ: u16 = 1 << 5; // x - z >= 0
+const NXMZ: u16 = 1 << 6; // -x - z >= 0
+const YMZ: u16 = 1 << 7; // y - z >= 0
+const NYMZ: u16 = 1 << 8; // -y - z >= 0
+const XMY: u16 = 1 << 9; // x - y >= 0
+const YMX: u16 = 1 << 10; // y - x >= 0
+const XPY: u16 = 1 << 11; // x + y >= 0
+const NXPY: u16 = 1 << 12; // -x - y >= 0
+
+/// The half-spaces that bound each face's frustum.
+const FACE_PLANES: [u16; FACES] = [
+    ZMX | ZPX | ZMY | ZPY,
+    XMY | XPY | XMZ | Z,
+    NXPY | YMX | NXMZ | Z,
+    YMX | XPY | YMZ | Z,
+    NXPY | XMY | NYMZ | Z,
+];
+
+#[inline]
+fn outcode(x: f64, y: f64, z: f64) -> u16 {
+    let mut c = 0u16;
+    let mut set = |bit: u16, val: f64| {
+        if val < 0.0 {
+            c |= bit;
+        }
+    };
+    set(Z, z);
+    set(ZMX, z - x);
+    set(ZPX, z + x);
+    set(ZMY, z - y);
+    set(ZPY, z + y);
+    set(XMZ, x - z);
+    set(NXMZ, -x - z);
+    set(YMZ, y - z);
+    set(NYMZ, -y - z);
+    set(XMY, x - y);
+    set(YMX, y - x);
+    set(XPY, x + y);
+    set(NXPY, -x - y);
+    c
+}
+
+/// Local (x, y, z) to the face's (a, b, d): screen axes a, b and depth d.
+#[inline]
+fn to_face(f: usize, p: DVec3) -> DVec3 {
+    match f {
+        0 => p,
+        1 => DVec3::new(p.y, p.z, p.x),
+        2 => DVec3::new(-p.y, p.z, -p.x),
+        3 => DVec3::new(p.x, p.z, p.y),
+        _ => DVec3::new(-p.x, p.z, -p.y),
+    }
+}
+
+// Pixel buffer of one worker thread, reused from row to row.
+thread_local! {
+    static PIXELS: RefCell<Vec<u64>> = const { RefCell::new(Vec::new()) };
+}
+
+fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A fixed tangent frame for a unit normal.
+fn tangent_frame(n: DVec3) -> (DVec3, DVec3) {
+    let helper = if n.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    let u = helper.cross(n).normalize();
+    let v = n.cross(u);
+    (u, v)
+}
+
+impl Hemicube {
+    /// Prepares hemicubes over `mesh`: copies the elements into tree order, builds the tree
+    /// and the delta table.
+    ///
+    /// Errors: `res` odd, below 2 or above 4096; a mesh of `2^31` elements or more.
+    pub fn new(mesh: &Mesh, params: HemicubeParams) -> Result<Hemicube> {
+        let res = params.res;
+        if res < 2 || res % 2 != 0 || res > MAX_RES {
+            return Err(Error::InvalidArgument(format!(
+                "hemicube resolution must be even and in 2..={MAX_RES}, got {res}"
+            )));
+        }
+        let n = mesh.len();
+        if n >= BACK as usize {
+            return Err(Error::TooLarge {
+                what: format!("a hemicube item buffer over {n} elements"),
+                needed_mib: 0.0,
+                limit_mib: 0.0,
+                hint: "the hemicube holds at most 2^31 - 1 element ids; use fewer elements".into(),
+            });
+        }
+        let (delta, raw_sum) = delta_table(res);
+        let mut elems: Vec<Elem> = (0..n)
+            .map(|e| {
+                let p = mesh.polygon(ElementId::from(e));
+                let normal = mesh.normal[e];
+                Elem {
+                    v: p.v,
+                    len: p.len as u32,
+                    id: e as u32,
+                    normal,
+                    offset: normal.dot(p.v[0]),
+                }
+            })
+            .collect();
+        let mut nodes = Vec::with_capacity(2 * n / LEAF_SIZE + 2);
+        if n > 0 {
+            build(&mut elems, 0, n, &mut nodes);
+        }
+        let (lo, hi) = mesh.positions.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let diag = if n > 0 { (hi - lo).length() } else { 1.0 };
+        Ok(Hemicube {
+            params,
+            n,
+            area: mesh.area.clone(),
+            centroid: mesh.centroid.clone(),
+            normal: mesh.normal.clone(),
+            elems,
+            nodes,
+            delta,
+            raw_sum,
+            plane_eps: 1e-9 * diag.max(f64::MIN_POSITIVE),
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> HemicubeParams {
+        self.params
+    }
+
+    /// Sum of the midpoint deltas before normalisation (`1 + 0.54 / res^2`, measured).
+    pub fn raw_delta_sum(&self) -> f64 {
+        self.raw_sum
+    }
+
+    /// The normalised delta form factors: top face `res x res` (row-major), then the side
+    /// faces +x, -x, +y, -y, `res/2` rows of `res` each. They sum to 1.
+    pub fn deltas(&self) -> &[f32] {
+        &self.delta
+    }
+
+    /// Row i as [`FormFactorMethod::row`], plus the culling counters of its hemicube.
+    pub fn row_stats(&self, i: ElementId, out: &mut [f32]) -> RowStats {
+        let mut stats = RowStats::default();
+        out.iter_mut().for_each(|f| *f = 0.0);
+        let ii = i.index();
+        if ii >= self.n || out.len() < self.n {
+            return stats;
+        }
+        let n_i = self.normal[ii];
+        if n_i.length_squared() < 0.5 {
+            return stats; // degenerate element: it sends nothing
+        }
+        let (mut u, mut v) = tangent_frame(n_i);
+        if let Some(seed) = self.params.jitter {
+            let h = splitmix64(seed ^ splitmix64(ii as u64));
+            let angle = (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64) * 2.0 * PI;
+            let (s, c) = angle.sin_cos();
+            (u, v) = (c * u + s * v, -s * u + c * v);
+        }
+        let frame = Frame {
+            c: self.centroid[ii],
+            u,
+            v,
+            n: n_i,
+        };
+        let res = self.params.res;
+        PIXELS.with(|cell| {
+            let mut buf = cell.borrow_mut();
+            if buf.len() != 3 * res * res {
+                *buf = vec![0u64; 3 * res * res];
+            }
+            let buf = &mut buf[..];
+            match self.params.culling {
+                Culling::Bvh => self.walk(&frame, ii, buf, &mut stats),
+                Culling::None => {
+                    for e in 0..self.elems.len() {
+                        self.element(&frame, e, ii, (1 << FACES) - 1, buf, &mut stats);
+                    }
+                }
+            }
+            for (p, key) in buf.iter_mut().enumerate() {
+                if *key != 0 {
+                    let id = *key as u32;
+                    if id & BACK == 0 {
+                        out[id as usize] += self.delta[p];
+                    }
+                    *key = 0;
+                }
+            }
+        });
+        stats
+    }
+
+    fn walk(&self, fr: &Frame, skip: usize, buf: &mut [u64], stats: &mut RowStats) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let dirs = [
+            fr.n,
+            fr.n - fr.u,
+            fr.n + fr.u,
+            fr.n - fr.v,
+            fr.n + fr.v,
+            fr.u - fr.v,
+            fr.u + fr.v,
+        ];
+        let adirs = dirs.map(|d| d.abs());
+        let mut stack = [0u32; 64];
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
+            let idx = stack[top] as usize;
+            let node = self.nodes[idx];
+            stats.nodes_visited += 1;
+            let rel = node.centre - fr.c;
+            let mut lo = [0.0; 7];
+            let mut hi = [0.0; 7];
+            for k in 0..7 {
+                let m = dirs[k].dot(rel);
+                let r = adirs[k].dot(node.half);
+                lo[k] = m - r;
+                hi[k] = m + r;
+            }
+            // A half-space `dir >= 0` excludes the box when hi < 0, `-dir >= 0` when lo > 0.
+            let mut out = 0u16;
+            let mut ex = |bit: u16, cond: bool| {
+                if cond {
+                    out |= bit;
+                }
+            };
+            ex(Z, hi[0] <= 0.0);
+            ex(ZMX, hi[1] < 0.0);
+            ex(ZPX, hi[2] < 0.0);
+            ex(ZMY, hi[3] < 0.0);
+            ex(ZPY, hi[4] < 0.0);
+            ex(XMZ, lo[1] > 0.0);
+            ex(NXMZ, lo[2] > 0.0);
+            ex(YMZ, lo[3] > 0.0);
+            ex(NYMZ, lo[4] > 0.0);
+            ex(XMY, hi[5] < 0.0);
+            ex(YMX, lo[5] > 0.0);
+            ex(XPY, hi[6] < 0.0);
+            ex(NXPY, lo[6] > 0.0);
+            let mut mask = 0u8;
+            for f in 0..FACES {
+                if out & FACE_PLANES[f] == 0 {
+                    mask |= 1 << f;
+                }
+            }
+            if out & Z != 0 || mask == 0 {
+                stats.nodes_culled += 1;
+                continue;
+            }
+            if node.count > 0 {
+                let s = node.start as usize;
+                for e in s..s + node.count as usize {
+                    self.element(fr, e, skip, mask, buf, stats);
+                }
+            } else if top + 2 <= stack.len() {
+                stack[top] = node.start;
+                stack[top + 1] = idx as u32 + 1;
+                top += 2;
+            }
+        }
+    }
+
+    /// Projects element `e` (tree order) onto the faces in `mask` of the hemicube `fr`.
+    fn element(
+        &self,
+        fr: &Frame,
+        e: usize,
+        skip: usize,
+        mask: u8,
+        buf: &mut [u64],
+        stats: &mut RowStats,
+    ) {
+        let el = &self.elems[e];
+        if el.id as usize == skip {
+            return;
+        }
+        stats.elements_tested += 1;
+        let len = el.len as usize;
+        let mut loc = [DVec3::ZERO; 4];
+        let mut and_out = u16::MAX;
+        let mut or_out = 0u16;
+        let mut zmax = f64::NEG_INFINITY;
+        for k in 0..len {
+            let d = el.v[k] - fr.c;
+            let p = DVec3::new(fr.u.dot(d), fr.v.dot(d), fr.n.dot(d));
+            let code = outcode(p.x, p.y, p.z);
+            and_out &= code;
+            or_out |= code;
+            zmax = zmax.max(p.z);
+            loc[k] = p;
+        }
+        // Distance of the centroid from the element's plane: > 0 when it faces the centroid.
+        let h = el.offset - el.normal.dot(fr.c);
+        if zmax <= 0.0 || h.abs() <= self.plane_eps {
+            stats.culled_behind += 1;
+            return;
+        }
+        let key_id = if h < 0.0 { el.id } else { el.id | BACK };
+        let nl = DVec3::new(
+            fr.u.dot(el.normal),
+            fr.v.dot(el.normal),
+            fr.n.dot(el.normal),
+        );
+        let mut any = false;
+        for f in 0..FACES {
+            if mask & (1 << f) == 0 || and_out & FACE_PLANES[f] != 0 {
+                continue;
+            }
+            any = true;
+            stats.polygons_rasterised += 1;
+            let mut poly = [DVec3::ZERO; 12];
+            for k in 0..len {
+                poly[k] = to_face(f, loc[k]);
+            }
+            let mut m = len;
+            if or_out & FACE_PLANES[f] != 0 {
+                m = clip_face(&mut poly, m, f != 0, 0.25 * h.abs());
+                if m < 3 {
+                    continue;
+                }
+            }
+            let nf = to_face(f, nl);
+            stats.pixels_tested += self.raster(f, &poly[..m], nf, h, key_id, buf);
+        }
+        if !any {
+            stats.culled_frustum += 1;
+        }
+    }
+
+    /// Rasterises a clipped polygon (face coordinates) into face `f` of the buffer.
+    fn raster(
+        &self,
+        f: usize,
+        poly: &[DVec3],
+        nf: DVec3,
+        h: f64,
+        key: u32,
+        buf: &mut [u64],
+    ) -> u64 {
+        let res = self.params.res;
+        let half = (res / 2) as f64;
+        let (rows, oy, base) = if f == 0 {
+            (res, half, 0)
+        } else {
+            (res / 2, 0.0, res * res + (f - 1) * res * (res / 2))
+        };
+        let mut sp = [(0.0f64, 0.0f64); 12];
+        let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (k, p) in poly.iter().enumerate() {
+            let d = p.z.max(f64::MIN_POSITIVE);
+            let x = (p.x / d + 1.0) * half;
+            let y = p.y / d * half + oy;
+            sp[k] = (x, y);
+            ymin = ymin.min(y);
+            ymax = ymax.max(y);
+        }
+        let m = poly.len();
+        let r0 = ((ymin - 0.5).ceil().max(0.0)) as usize;
+        let r1 = ((ymax - 0.5).ceil().min(rows as f64)).max(0.0) as usize;
+        let inv_h = 1.0 / h;
+        let step = 1.0 / half;
+        let mut tested = 0u64;
+        for r in r0..r1 {
+            let yc = r as f64 + 0.5;
+            let (mut xl, mut xr) = (f64::INFINITY, f64::NEG_INFINITY);
+            for k in 0..m {
+                let (mut a, mut b) = (sp[k], sp[(k + 1) % m]);
+                if a.1 > b.1 {
+                    std::mem::swap(&mut a, &mut b);
+                }
+                if a.1 <= yc && yc < b.1 {
+                    let x = a.0 + (yc - a.1) * (b.0 - a.0) / (b.1 - a.1);
+                    xl = xl.min(x);
+                    xr = xr.max(x);
+                }
+            }
+            if xl >= xr {
+                continue;
+            }
+            let c0 = (xl - 0.5).ceil().max(0.0) as usize;
+            let c1 = ((xr - 0.5).ceil().min(res as f64)).max(0.0) as usize;
+            let t = (yc - oy) * step;
+            let row = base + r * res;
+            for c in c0..c1 {
+                let s = (c as f64 + 0.5) * step - 1.0;
+                let invd = ((nf.x * s + nf.y * t + nf.z) * inv_h) as f32;
+                let k = ((invd.max(f32::MIN_POSITIVE).to_bits() as u64) << 32) | key as u64;
+                let slot = &mut buf[row + c];
+                if k > *slot {
+                    *slot = k;
+                }
+            }
+            tested += c1.saturating_sub(c0) as u64;
+        }
+        tested
+    }
+}
+
+/// The hemicube's frame: centroid and axes.
+struct Frame {
+    c: DVec3,
+    u: DVec3,
+    v: DVec3,
+    n: DVec3,
+}
+
+/// Clips a polygon in face coordinates (a, b, d) against `|a| <= d`, `b <= d`, `b >= -d` (top)
+/// or `b >= 0` (side), and `d >= near`. Returns the new vertex count.
+fn clip_face(poly: &mut [DVec3; 12], mut m: usize, side: bool, near: f64) -> usize {
+    let planes: [(DVec3, f64); 5] = [
+        (DVec3::new(-1.0, 0.0, 1.0), 0.0),
+        (DVec3::new(1.0, 0.0, 1.0), 0.0),
+        (DVec3::new(0.0, -1.0, 1.0), 0.0),
+        if side {
+            (DVec3::new(0.0, 1.0, 0.0), 0.0)
+        } else {
+            (DVec3::new(0.0, 1.0, 1.0), 0.0)
+        },
+        (DVec3::Z, near),
+    ];
+    let mut tmp = [DVec3::ZERO; 12];
+    for (pn, off) in planes {
+        if m < 3 {
+            return 0;
+        }
+        let mut out = 0usize;
+        let mut all_in = true;
+        for k in 0..m {
+            if pn.dot(poly[k]) < off {
+                all_in = false;
+                break;
+            }
+        }
+        if all_in {
+            continue;
+        }
+        for k in 0..m {
+            let a = poly[k];
+            let b = poly[(k + 1) % m];
+            let da = pn.dot(a) - off;
+            let db = pn.dot(b) - off;
+            if da >= 0.0 && out < 12 {
+                tmp[out] = a;
+                out += 1;
+            }
+            if (da >= 0.0) != (db >= 0.0) && out < 12 {
+                let t = da / (da - db);
+                tmp[out] = a + t * (b - a);
+                out += 1;
+            }
+        }
+        poly[..out].copy_from_slice(&tmp[..out]);
+        m = out;
+    }
+    m
+}
+
+/// The midpoint delta form factors, normalised, and their raw sum.
+fn delta_table(res: usize) -> (Vec<f32>, f64) {
+    let half = res / 2;
+    let px = 2.0 / res as f64;
+    let da = px * px;
+    let mut raw = Vec::with_capacity(3 * res * res);
+    for r in 0..res {
+        let y = (r as f64 + 0.5) * px - 1.0;
+        for c in 0..res {
+            let x = (c as f64 + 0.5) * px - 1.0;
+            let q = x * x + y * y + 1.0;
+            raw.push(da / (PI * q * q));
+        }
+    }
+    for _ in 0..4 {
+        for r in 0..half {
+            let z = (r as f64 + 0.5) * px;
+            for c in 0..res {
+                let y = (c as f64 + 0.5) * px - 1.0;
+                let q = y * y + z * z + 1.0;
+                raw.push(z * da / (PI * q * q));
+            }
+        }
+    }
+    let sum: f64 = raw.iter().sum();
+    (raw.iter().map(|d| (d / sum) as f32).collect(), sum)
+}
+
+/// Builds the tree over `elems[lo..hi]` in pre-order; returns the node index.
+fn build(elems: &mut [Elem], lo: usize, hi: usize, nodes: &mut Vec<Node>) -> usize {
+    let (mut bmin, mut bmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    let (mut cmin, mut cmax) = (bmin, bmax);
+    for el in &elems[lo..hi] {
+        let mut c = DVec3::ZERO;
+        for p in &el.v[..el.len as usize] {
+            bmin = bmin.min(*p);
+            bmax = bmax.max(*p);
+            c += *p;
+        }
+        c /= el.len as f64;
+        cmin = cmin.min(c);
+        cmax = cmax.max(c);
+    }
+    let idx = nodes.len();
+    nodes.push(Node {
+        centre: 0.5 * (bmin + bmax),
+        half: 0.5 * (bmax - bmin),
+        start: lo as u32,
+        count: (hi - lo) as u32,
+    });
+    if hi - lo <= LEAF_SIZE {
+        return idx;
+    }
+    let ext = cmax - cmin;
+    let axis = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
+    let key = |el: &Elem| {
+        let mut c = 0.0;
+        for p in &el.v[..el.len as usize] {
+            c += p[axis];
+        }
+        c / el.len as f64
+    };
+    let mid = (lo + hi) / 2;
+    elems[lo..hi].select_nth_unstable_by(mid - lo, |a, b| key(a).total_cmp(&key(b)));
+    build(elems, lo, mid, nodes);
+    let right = build(elems, mid, hi, nodes);
+    nodes[idx].start = right as u32;
+    nodes[idx].count = 0;
+    idx
+}
+
+impl FormFactorMethod for Hemicube {
+    fn name(&self) -> &'static str {
+        "hemicube"
+    }
+
+    fn len(&self) -> usize {
+        self.n
+    }
+
+    fn area(&self, i: ElementId) -> f64 {
+        self.area[i.index()]
+    }
+
+    fn row(&self, i: ElementId, out: &mut [f32]) {
+        self.row_stats(i, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::MeshParams;
+    use crate::scene::Material;
+    use crate::testing;
+
+    fn grey() -> Material {
+        Material::default_grey()
+    }
+
+    #[test]
+    fn deltas_sum_to_one_and_raw_sum_converges() {
+        let mut last_gap = f64::INFINITY;
+        for res in [2, 4, 16, 64, 256] {
+            let (d, raw) = delta_table(res);
+            eprintln!("res {res}: raw sum - 1 = {:e}", raw - 1.0);
+            assert_eq!(d.len(), 3 * res * res);
+            let sum: f64 = d.iter().map(|&x| x as f64).sum();
+            assert!((sum - 1.0).abs() < 1e-6, "res {res}: {sum}");
+            // The midpoint rule over-estimates the solid-angle integral, second order.
+            let gap = raw - 1.0;
+            assert!(gap > 0.0 && gap < last_gap / 3.0, "res {res}: gap {gap}");
+            if res >= 16 {
+                let c = gap * (res * res) as f64;
+                assert!(c > 0.3 && c < 0.6, "res {res}: gap {gap}");
+            }
+            last_gap = gap;
+        }
+    }
+
+    #[test]
+    fn bad_resolution_is_an_error() {
+        let mesh = Mesh::subdivide(
+            &testing::closed_box(DVec3::ONE, 0.5, 0.0),
+            MeshParams::Coarse,
+        )
+        .unwrap();
+        for res in [0, 1, 7, 8192] {
+            let p = HemicubeParams {
+                res,
+                ..Default::default()
+            };
+            assert!(Hemicube::new(&mesh, p).is_err(), "res {res}");
+        }
+    }
+
+    #[test]
+    fn closed_box_rows_sum_to_one() {
+        let scene = testing::closed_box(DVec3::new(1.0, 2.0, 1.5), 0.5, 0.0);
+        let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(0.3)).unwrap();
+        for jitter in [None, Some(7)] {
+            let hc = Hemicube::new(
+                &mesh,
+                HemicubeParams {
+                    res: 64,
+                    jitter,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let mut row = vec![0.0; mesh.len()];
+            for i in 0..mesh.len() {
+                hc.row(ElementId::from(i), &mut row);
+                let s: f64 = row.iter().map(|&f| f as f64).sum();
+                assert!((s - 1.0).abs() < 1e-5, "row {i}: {s}");
+                // Nothing on its own face.
+                let own = mesh.surface[i];
+                for (j, f) in row.iter().enumerate() {
+                    if mesh.surface[j] == own {
+                        assert_eq!(*f, 0.0);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Exact form factor from a point with normal `n` to a polygon (Lambert's contour formula).
+    fn point_to_polygon(x: DVec3, n: DVec3, poly: &[DVec3]) -> f64 {
+        let m = poly.len();
+        let mut s = 0.0;
+        for k in 0..m {
+            let a = (poly[k] - x).normalize();
+            let b = (poly[(k + 1) % m] - x).normalize();
+            let g = a.cross(b);
+            let len = g.length();
+            if len > 0.0 {
+                s += a.dot(b).clamp(-1.0, 1.0).acos() * n.dot(g / len);
+            }
+        }
+        (s / (2.0 * PI)).abs()
+    }
+
+    #[test]
+    fn point_factor_matches_lambert_formula() {
+        // A small sender under a big tilted receiver: the row entry is the point factor.
+        let plane = |x: f64, y: f64| DVec3::new(x, y, 1.0 + 0.2 * x + 0.3 * y);
+        let tilt = [
+            plane(-1.0, -0.7),
+            plane(1.3, -0.9),
+            plane(1.1, 1.2),
+            plane(-0.8, 1.0),
+        ];
+        // Facing down (towards the sender): reverse the order.
+        let recv: Vec<DVec3> = tilt.iter().rev().copied().collect();
+        let scene = testing::scene_from_polygons(&[
+            (
+                "s",
+                testing::rect_z(-0.01, 0.01, -0.01, 0.01, 0.0, true),
+                grey(),
+            ),
+            ("r", recv.clone(), grey()),
+        ]);
+        let mesh = Mesh::subdivide(&scene, MeshParams::Coarse).unwrap();
+        let want = point_to_polygon(mesh.centroid[0], DVec3::Z, &recv);
+        for (res, tol) in [(64, 0.02), (256, 0.005), (1024, 0.0015)] {
+            let hc = Hemicube::new(
+                &mesh,
+                HemicubeParams {
+                    res,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let mut row = vec![0.0; 2];
+            hc.row(ElementId(0), &mut row);
+            let rel = (row[1] as f64 - want).abs() / want;
+            assert!(rel < tol, "res {res}: {} vs {want}: {rel}", row[1]);
+        }
+    }
+
+    #[test]
+    fn back_faces_block_but_receive_nothing() {
+        // Sender at z = 0 facing up; a receiver at z = 2 facing down; between them at z = 1 a
+        // blocker facing up (away from... its back faces the sender).
+        let s = testing::rect_z(-0.01, 0.01, -0.01, 0.01, 0.0, true);
+        let r = testing::rect_z(-1.0, 1.0, -1.0, 1.0, 2.0, false);
+        let b_up = testing::rect_z(-0.5, 0.5, -0.5, 0.5, 1.0, true);
+        let unblocked =
+            testing::scene_from_polygons(&[("s", s.clone(), grey()), ("r", r.clone(), grey())]);
+        let blocked = testing::scene_from_polygons(&[
+            ("s", s.clone(), grey()),
+            ("r", r.clone(), grey()),
+            ("b", b_up, grey()),
+        ]);
+        let p = HemicubeParams {
+            res: 256,
+            ..Default::default()
+        };
+        let m0 = Mesh::subdivide(&unblocked, MeshParams::Coarse).unwrap();
+        let m1 = Mesh::subdivide(&blocked, MeshParams::Coarse).unwrap();
+        let mut row0 = vec![0.0; 2];
+        let mut row1 = vec![0.0; 3];
+        Hemicube::new(&m0, p).unwrap().row(ElementId(0), &mut row0);
+        Hemicube::new(&m1, p).unwrap().row(ElementId(0), &mut row1);
+        let c = m0.centroid[0];
+        let f_r = point_to_polygon(c, DVec3::Z, &r);
+        let f_b = point_to_polygon(
+            c,
+            DVec3::Z,
+            &testing::rect_z(-0.5, 0.5, -0.5, 0.5, 1.0, true),
+        );
+        assert!((row0[1] as f64 - f_r).abs() < 0.003 * f_r);
+        // The blocker's back faces the sender: it receives nothing and hides its shadow.
+        assert_eq!(row1[2], 0.0);
+        assert!(
+            (row1[1] as f64 - (f_r - f_b)).abs() < 0.005 * f_r,
+            "{row1:?}"
+        );
+    }
+
+    #[test]
+    fn culling_changes_nothing() {
+        let scene = testing::cornell_box();
+        let mesh = Mesh::subdivide(&scene, MeshParams::Elements(600)).unwrap();
+        let mk = |culling| {
+            Hemicube::new(
+                &mesh,
+                HemicubeParams {
+                    res: 32,
+                    jitter: Some(3),
+                    culling,
+                },
+            )
+            .unwrap()
+        };
+        let (a, b) = (mk(Culling::Bvh), mk(Culling::None));
+        let (mut ra, mut rb) = (vec![0.0; mesh.len()], vec![0.0; mesh.len()]);
+        let mut sa = RowStats::default();
+        let mut sb = RowStats::default();
+        for i in (0..mesh.len()).step_by(7) {
+            sa += a.row_stats(ElementId::from(i), &mut ra);
+            sb += b.row_stats(ElementId::from(i), &mut rb);
+            assert_eq!(ra, rb, "row {i}");
+        }
+        eprintln!("{sa:?}\n{sb:?}");
+        assert_eq!(sa.pixels_tested, sb.pixels_tested);
+        assert!(sa.elements_tested < sb.elements_tested);
+    }
+
+    #[test]
+    fn reciprocity_holds_on_average() {
+        // Two facing plates, fine meshes: A_1 F_12 = A_2 F_21 at the object level.
+        let scene = testing::scene_from_polygons(&[
+            ("a", testing::rect_z(0.0, 1.0, 0.0, 1.0, 0.0, true), grey()),
+            ("b", testing::rect_z(0.2, 1.7, 0.1, 0.9, 0.6, false), grey()),
+        ]);
+        let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(0.1)).unwrap();
+        let hc = Hemicube::new(&mesh, HemicubeParams::default()).unwrap();
+        let m = hc.matrix(u128::MAX, &crate::progress::NoProgress).unwrap();
+        let obj = |e: usize| mesh.object(ElementId::from(e)).index();
+        let mut flux = [0.0f64; 2];
+        for i in 0..mesh.len() {
+            for j in 0..mesh.len() {
+                if obj(i) != obj(j) {
+                    flux[obj(i)] += mesh.area[i] * m.get(i, j) as f64;
+                }
+            }
+        }
+        assert!((flux[0] - flux[1]).abs() < 0.01 * flux[0], "{flux:?}");
+    }
+}
