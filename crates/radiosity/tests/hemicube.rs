@@ -46,7 +46,9 @@ fn coaxial_discs(r1: f64, r2: f64, d: f64) -> f64 {
     0.5 * (x - (x * x - 4.0 * (b / a).powi(2)).sqrt())
 }
 
-/// A disc of radius `r` (an `n`-gon of the same area, as `n` fan triangles) in the plane
+/// A disc of radius `r` (an `n`-gon of the same area, as `n` fan triangles; the factor of
+/// equal-area 24-gons differs from the discs' by a second-order amount, not separated from
+/// the hemicube error in the convergence table) in the plane
 /// z = `z`, facing +z or -z.
 fn disc(r: f64, z: f64, up: bool, n: usize) -> Vec<Vec<DVec3>> {
     let rn = r * (2.0 * PI / (n as f64 * (2.0 * PI / n as f64).sin())).sqrt();
@@ -224,7 +226,14 @@ fn case_error(case: &str, res: usize, sender_edge: f64, jitter: Option<u64>) -> 
         "discs" => (disc_scene(), coaxial_discs(1.0, 0.7, 0.8)),
         _ => (occluded_scene(), occluded_reference(400)),
     };
-    let mesh = mesh_sender_fine(&scene, sender_edge);
+    // The fan triangles of the discs are long and thin: mesh them coarser (about as many
+    // sender elements as the plates get).
+    let edge = if case == "discs" {
+        3.4 * sender_edge
+    } else {
+        sender_edge
+    };
+    let mesh = mesh_sender_fine(&scene, edge);
     let hc = hemicube(&mesh, res, jitter);
     let got = object_factor(&mesh, &hc, 0, 1);
     (got - want) / want

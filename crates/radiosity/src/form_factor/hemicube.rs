@@ -76,9 +76,10 @@
 //! against closed forms, 20 x 20 sender elements (measured with `cargo test --release -p
 //! radiosity --test hemicube -- --ignored convergence_table --nocapture`):
 //!
-//! | res | parallel C-11 | perpendicular C-14 | coaxial discs | parallel, jitter |
-//! |-----|---------------|--------------------|---------------|------------------|
-//! | see `bench/HEMICUBE.md` for the measured table | | | | |
+//! The table is printed by that ignored test; it has not been run yet (see `bench/HEMICUBE.md`).
+//! Measured so far (test profile): at res 512 every case (parallel, perpendicular, discs,
+//! occluded pair; 10 x 10 sender elements) is within 2%; parallel plates with 5 x 5 sender
+//! elements: 0.74% at res 512, most of it the midpoint rule over the sender.
 //!
 //! # Remedy
 //!
