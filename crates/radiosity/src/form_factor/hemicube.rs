@@ -76,10 +76,20 @@
 //! against closed forms, 20 x 20 sender elements (measured with `cargo test --release -p
 //! radiosity --test hemicube -- --ignored convergence_table --nocapture`):
 //!
-//! The table is printed by that ignored test; it has not been run yet (see `bench/HEMICUBE.md`).
-//! Measured so far (test profile): at res 512 every case (parallel, perpendicular, discs,
-//! occluded pair; 10 x 10 sender elements) is within 2%; parallel plates with 5 x 5 sender
-//! elements: 0.74% at res 512, most of it the midpoint rule over the sender.
+//! | res | parallel | perpendicular | discs | occluded | parallel jitter | perp. jitter |
+//! |-----|----------|---------------|-------|----------|-----------------|--------------|
+//! | 8 | -2.471% | -1.585% | +0.135% | -4.349% | -1.065% | +0.457% |
+//! | 16 | -0.163% | -0.079% | -0.056% | +0.143% | -0.273% | +0.003% |
+//! | 32 | -0.467% | +0.039% | -0.003% | -1.009% | -0.039% | +0.016% |
+//! | 64 | +0.024% | -0.032% | -0.002% | -0.041% | +0.031% | -0.021% |
+//! | 128 | +0.149% | -0.048% | +0.011% | +0.296% | +0.040% | -0.005% |
+//! | 256 | +0.037% | -0.016% | +0.007% | +0.065% | +0.037% | -0.009% |
+//! | 512 | +0.009% | -0.006% | +0.009% | -0.017% | +0.037% | -0.008% |
+//! | 1024 | +0.038% | -0.012% | +0.009% | +0.042% | +0.037% | -0.011% |
+//!
+//! (Test profile, plates 20 x 20 sender elements, discs equal-area 24-gons. Beyond res ~256 the
+//! rest is the midpoint rule over the sender, ~0.01-0.04%, not the pixels. Jitter smooths the
+//! low-res zig-zag of the parallel case, 8 -> 32: -2.5/-0.16/-0.47% become -1.1/-0.27/-0.04%.)
 //!
 //! # Remedy
 //!
