@@ -8,6 +8,7 @@
 //! - [`analytic`]: closed-form and contour-integral kernels (polygon to polygon, point to polygon).
 //! - [`exact`]: analytic factors times a ray-traced visible fraction (`exact`).
 //! - [`adaptive`]: the same with adaptive refinement of partial visibility (`adaptive`).
+//! - [`hemicube`]: Cohen & Greenberg hemicubes (item-buffer rasterisation, culling) (`hemicube`).
 //! - [`shaft`]: shaft culling and stratified shadow rays between two elements.
 //!
 //! Choosing a method by name is one `match` in [`method_by_name`]; [`group_by_object`] turns
@@ -16,10 +17,12 @@
 pub mod adaptive;
 pub mod analytic;
 pub mod exact;
+pub mod hemicube;
 pub mod shaft;
 
 pub use adaptive::{Adaptive, AdaptiveParams};
 pub use exact::{Exact, ExactParams};
+pub use hemicube::{Hemicube, HemicubeParams};
 pub use shaft::Occluders;
 
 use crate::error::{Error, Result};
@@ -125,7 +128,7 @@ pub trait FormFactorMethod: Sync {
 }
 
 /// Names of the form-factor methods, as given to `--form-factors`.
-pub const METHOD_NAMES: &[&str] = &["exact", "adaptive"];
+pub const METHOD_NAMES: &[&str] = &["exact", "adaptive", "hemicube"];
 
 /// Settings of every method; each method reads its own.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -134,6 +137,8 @@ pub struct MethodSettings {
     pub exact: ExactParams,
     /// For `adaptive`.
     pub adaptive: AdaptiveParams,
+    /// For `hemicube`.
+    pub hemicube: HemicubeParams,
 }
 
 /// The method of the given name over a mesh and its occluders.
@@ -146,6 +151,7 @@ pub fn method_by_name<'a>(
     Ok(match name {
         "exact" => Box::new(Exact::new(mesh, occ, settings.exact)),
         "adaptive" => Box::new(Adaptive::new(mesh, occ, settings.adaptive)),
+        "hemicube" => Box::new(Hemicube::new(mesh, settings.hemicube)?),
         _ => {
             return Err(Error::UnknownName {
                 kind: "form-factor method",
