@@ -6,10 +6,13 @@
 //! reflects. `rho` is the diffuse reflectance (linear RGB, each channel in [0, 1)); `emission` is
 //! the emitted radiance L_e (linear RGB, >= 0); emitted radiosity is E = pi * L_e.
 //!
-//! Readers: [`obj`] (Wavefront OBJ + MTL) and [`builtin`] (scenes compiled into the binary).
+//! Readers: [`obj`] (Wavefront OBJ + MTL), [`vs3`] (NIST View3D input), [`vtk`] (legacy VTK
+//! polygons) and [`builtin`] (scenes compiled into the binary).
 
 pub mod builtin;
 pub mod obj;
+pub mod vs3;
+pub mod vtk;
 
 use crate::error::{Error, Result};
 use crate::geometry;
@@ -117,7 +120,7 @@ pub struct Bounds {
 
 impl Scene {
     /// Loads a scene: `name` is a built-in scene name (see [`builtin::NAMES`]) or a path to a
-    /// Wavefront OBJ file.
+    /// Wavefront OBJ (`.obj`), View3D (`.vs3`, see [`vs3`]) or legacy VTK (`.vtk`) file.
     pub fn load(name: &str) -> Result<Scene> {
         if let Some(scene) = builtin::load(name)? {
             return Ok(scene);
@@ -130,10 +133,12 @@ impl Scene {
                 .map(|e| e.to_ascii_lowercase())
             {
                 Some(ext) if ext == "obj" => obj::load(path),
+                Some(ext) if ext == "vs3" => vs3::load(path).map(|v| v.scene),
+                Some(ext) if ext == "vtk" => vtk::load(path),
                 _ => Err(Error::parse(
                     name,
                     0,
-                    "unsupported scene format (supported: .obj)",
+                    "unsupported scene format (supported: .obj, .vs3, .vtk)",
                 )),
             }
         } else {
