@@ -289,7 +289,9 @@ fn test_3d_surfaces_map_to_view3d_output() {
         );
         assert!((f[i].iter().sum::<f64>() - 1.0).abs() < 1e-4);
         for j in 0..16 {
-            assert!((s[i][j] - s_file[i][j]).abs() < 1e-6);
+            // The file rounds areas and factors to 6 digits (its A_i S_ij are symmetric to
+            // 2e-5 relative), so the round trip agrees to that, not to machine precision.
+            assert!((s[i][j] - s_file[i][j]).abs() < 2e-5, "{i} {j}");
         }
     }
 }
@@ -318,9 +320,9 @@ fn recover_view_factors(s: &[Vec<f64>], e: &[f64]) -> Vec<Vec<f64>> {
     f
 }
 
-fn compare_test_3d(method: &str) -> (f64, f64) {
+fn compare_test_3d(method: &str, params: MeshParams) -> (f64, f64) {
     let (areas_file, s_file, emit) = view3d_expected();
-    let (areas, f) = test_3d_factors(method, MeshParams::MaxEdge(6.0));
+    let (areas, f) = test_3d_factors(method, params);
     for (a, b) in areas.iter().zip(&areas_file) {
         assert!((a - b).abs() <= 1e-5 * b);
     }
@@ -344,7 +346,7 @@ fn compare_test_3d(method: &str) -> (f64, f64) {
 #[test]
 fn test_3d_factors_run() {
     // Runs now with any kernel: the whole pipeline, no tolerance on the values.
-    let (wf, ws) = compare_test_3d("exact");
+    let (wf, ws) = compare_test_3d("exact", MeshParams::Coarse);
     eprintln!("test_3d_test: largest |F - View3D| {wf:.2e}, |S - View3D| {ws:.2e}");
     assert!(wf.is_finite() && ws.is_finite());
 }
@@ -358,7 +360,9 @@ fn test_3d_factors_match_view3d() {
     // pair's factor, so 1e-3 absolute bounds both, for F (largest 0.53) and for the
     // interchange factors S, which mix F with reflections of rho = 0.1 and are no less
     // accurate.
-    let (wf, ws) = compare_test_3d("adaptive");
+    // Elements of at most 12 units: unoccluded pairs are exact at any size, and `adaptive`
+    // refines the partly hidden ones itself.
+    let (wf, ws) = compare_test_3d("adaptive", MeshParams::MaxEdge(12.0));
     assert!(wf <= 1e-3, "largest |F - View3D| = {wf:.2e}");
     assert!(ws <= 1e-3, "largest |S - View3D| = {ws:.2e}");
 }
