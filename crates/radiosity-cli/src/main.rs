@@ -95,6 +95,9 @@ struct ViewFactorsArgs {
     /// Seed of the visibility samples.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Hemicube resolution (pixels across the top face; even).
+    #[arg(long, default_value_t = 128)]
+    hemicube_res: usize,
     /// Ignore occlusion (unoccluded factors, exact for convex enclosures).
     #[arg(long)]
     no_occlusion: bool,
@@ -163,6 +166,7 @@ fn view_factors(a: ViewFactorsArgs) -> radiosity::Result<()> {
     settings.exact.rays_per_side = a.rays;
     settings.exact.seed = a.seed;
     settings.exact.occlusion = !a.no_occlusion;
+    settings.hemicube.res = a.hemicube_res;
     settings.adaptive.occlusion = !a.no_occlusion;
     settings.adaptive.seed = a.seed;
     let format = match (a.format, a.output.as_ref().and_then(|p| p.extension())) {

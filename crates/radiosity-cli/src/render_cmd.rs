@@ -45,6 +45,9 @@ pub struct SolveArgs {
     /// Visibility samples per element side (overrides the quality's).
     #[arg(long)]
     pub rays: Option<usize>,
+    /// Hemicube resolution (pixels across the top face; even).
+    #[arg(long, default_value_t = 128)]
+    pub hemicube_res: usize,
     /// Seed of every random sample.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -88,6 +91,7 @@ impl SolveArgs {
         }
         o.settings.exact.seed = self.seed;
         o.settings.adaptive.seed = self.seed;
+        o.settings.hemicube.res = self.hemicube_res;
         Ok(o)
     }
 }

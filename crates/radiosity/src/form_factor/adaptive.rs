@@ -45,7 +45,7 @@ impl Default for AdaptiveParams {
         AdaptiveParams {
             tolerance: 1e-3,
             max_depth: 4,
-            rays_per_side: 2,
+            rays_per_side: 3,
             seed: 0,
             occlusion: true,
         }

@@ -84,7 +84,8 @@ pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
             return;
         };
         if !out.iter().any(|o| {
-            (o.truncate() - plane.truncate()).length() < 1e-9 && (o.w - plane.w).abs() < eps
+            (o.truncate() - plane.truncate()).length() < 1e-9
+                && (o.w - plane.w).abs() <= eps + 1e-9 * (1.0 + plane.w.abs())
         }) {
             out.push(plane);
         }
