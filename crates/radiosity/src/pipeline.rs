@@ -78,7 +78,7 @@ impl Quality {
     pub fn rays_per_side(self) -> usize {
         match self {
             Quality::Preview => 2,
-            Quality::Default => 3,
+            Quality::Default => 2,
             Quality::High => 3,
         }
     }

@@ -10,7 +10,7 @@
 //! Each unordered pair is evaluated once, as G = A_i F_ij, so reciprocity A_i F_ij = A_j F_ji
 //! holds to the rounding of the stored `f32`, and 0 <= F_ij <= unoccluded F_ij always.
 //!
-//! Parameters: `rays_per_side` (default 3: 81 rays for a pair that may be occluded), `seed`
+//! Parameters: `rays_per_side` (default 2: 16 rays for a pair that may be occluded), `seed`
 //! (default 0), `occlusion` (default true; false gives the unoccluded factors, for convex
 //! enclosures). Cost: O(n^2) pairs, each one analytic evaluation plus a shaft test, and rays
 //! only for pairs that may be occluded. Limits: partial visibility is sampled, not refined (use
@@ -39,7 +39,7 @@ pub struct ExactParams {
 impl Default for ExactParams {
     fn default() -> Self {
         ExactParams {
-            rays_per_side: 3,
+            rays_per_side: 2,
             seed: 0,
             occlusion: true,
         }

@@ -126,10 +126,28 @@ pub fn may_be_occluded(
     s: &mut Scratch,
 ) -> bool {
     let eps = 1e-9 * occ.scale;
-    hull_planes(p, q, eps, &mut s.planes);
+    // 1. Candidates whose triangles meet the pair's bounding box (six planes: a cheap BVH
+    //    traversal).
+    let (lo, hi) = p.iter().chain(q.iter()).fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), v| (lo.min(*v), hi.max(*v)),
+    );
+    s.planes.clear();
+    for (axis, (l, h)) in [
+        (DVec3::X, (lo.x, hi.x)),
+        (DVec3::Y, (lo.y, hi.y)),
+        (DVec3::Z, (lo.z, hi.z)),
+    ] {
+        s.planes.push(DVec4::new(axis.x, axis.y, axis.z, -l + eps));
+        s.planes
+            .push(DVec4::new(-axis.x, -axis.y, -axis.z, h + eps));
+    }
     occ.vis
         .collect_in_convex(&s.planes, ignore, &mut s.candidates);
-    s.candidates.iter().any(|&t| {
+    // 2. Drop candidates whose plane has the whole shaft on one side (touching allowed: a
+    //    segment between two points of a closed half-space meets the plane only at an
+    //    endpoint, so nothing is blocked).
+    s.candidates.retain(|&t| {
         let tri = &occ.triangles[t as usize];
         let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
         let len = n.length();
@@ -143,9 +161,20 @@ pub fn may_be_occluded(
             lo = lo.min(sd);
             hi = hi.max(sd);
         }
-        // The shaft lies in one closed half-space of the triangle's plane: a segment between
-        // two of its points can meet the plane only at an endpoint, so nothing is blocked.
         !(lo >= -eps || hi <= eps)
+    });
+    if s.candidates.is_empty() {
+        return false;
+    }
+    // 3. The exact hull planes, only for pairs that still have candidates: a triangle entirely
+    //    outside one of them cannot block.
+    hull_planes(p, q, eps, &mut s.planes);
+    let planes = &s.planes;
+    s.candidates.iter().any(|&t| {
+        let tri = &occ.triangles[t as usize];
+        !planes
+            .iter()
+            .any(|pl| tri.iter().all(|v| pl.truncate().dot(*v) + pl.w < 0.0))
     })
 }
 
@@ -222,5 +251,29 @@ mod tests {
         assert!(planes
             .iter()
             .any(|pl| pl.truncate().dot(outside) + pl.w < 0.0));
+    }
+}
+
+#[cfg(test)]
+mod count_tests {
+    use super::*;
+
+    #[test]
+    fn convex_query_reports_each_triangle_once() {
+        let scene = crate::testing::cornell_box();
+        let mesh = crate::mesh::Mesh::subdivide(&scene, crate::mesh::MeshParams::Coarse).unwrap();
+        let occ = Occluders::from_mesh(&mesh);
+        let big = [DVec4::new(1.0, 0.0, 0.0, 1e9)];
+        let mut out = Vec::new();
+        occ.vis
+            .collect_in_convex(&big, [u32::MAX, u32::MAX], &mut out);
+        // A second query replaces the first one's answer.
+        occ.vis
+            .collect_in_convex(&big, [u32::MAX, u32::MAX], &mut out);
+        let mut sorted = out.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), out.len(), "duplicates");
+        assert_eq!(out.len(), occ.triangles.len());
     }
 }

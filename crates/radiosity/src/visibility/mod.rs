@@ -166,8 +166,9 @@ impl Visibility {
     }
 
     /// Like [`Self::any_in_convex`], appending to `out` the build-input indices of every
-    /// reported triangle (in no particular order; `out` is not cleared).
+    /// reported triangle (in no particular order; `out` is cleared first).
     pub fn collect_in_convex(&self, planes: &[DVec4], ignore: [u32; 2], out: &mut Vec<u32>) {
+        out.clear();
         self.bvh.convex(planes, ignore, |k| {
             out.push(k);
             false
