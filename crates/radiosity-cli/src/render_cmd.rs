@@ -220,6 +220,9 @@ pub struct RenderArgs {
     /// Samples per pixel (default: the quality's).
     #[arg(long)]
     pub spp: Option<u32>,
+    /// Samples for pixels that straddle a silhouette or border (adaptive antialiasing; 0: off).
+    #[arg(long, default_value_t = 64)]
+    pub edge_spp: u32,
     /// Camera position x,y,z.
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub camera_origin: Option<DVec3>,
@@ -299,6 +302,7 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
         camera: camera_for(&a, &run.scene)?,
         shading,
         seed: a.solve.seed,
+        edge_spp: a.edge_spp,
     };
     let t = Instant::now();
     let image = render::render(

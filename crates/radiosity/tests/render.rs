@@ -112,6 +112,7 @@ fn furnace_box_renders_b_over_pi_everywhere() {
                 camera,
                 shading,
                 seed: 5,
+                edge_spp: 0,
             };
             let img = render(&mesh, &vis, &b, &params, &NoProgress).unwrap();
             for p in &img.data {
@@ -150,6 +151,7 @@ fn back_faces_and_misses_are_black_emitters_show_radiance() {
             },
             shading: Shading::Smooth,
             seed: 0,
+            edge_spp: 0,
         };
         let img = render(&mesh, &vis, &b, &params, &NoProgress).unwrap();
         // tan(10 deg) * 3 = 0.53 < 1: the square fills the view.
@@ -198,6 +200,7 @@ fn smooth_render_of_a_linear_field_matches_it() {
         camera,
         shading: Shading::Smooth,
         seed: 3,
+        edge_spp: 0,
     };
     let img = render(&mesh, &vis, &b, &params, &NoProgress).unwrap();
     let flat = render(

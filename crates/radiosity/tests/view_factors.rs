@@ -247,6 +247,7 @@ fn occlusion_never_raises_a_factor() {
     let mesh = Mesh::subdivide(&scene, MeshParams::Elements(300)).unwrap();
     let occ = Occluders::from_mesh(&mesh);
     let mut settings = MethodSettings::default();
+    settings.exact.rays_per_side = 3;
     let occluded = form_factor::method_by_name("exact", &mesh, &occ, &settings)
         .unwrap()
         .matrix(LIMIT, &NoProgress)

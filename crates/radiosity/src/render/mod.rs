@@ -81,6 +81,10 @@ pub struct RenderParams {
     pub shading: Shading,
     /// Seed of the sample jitter (default 0).
     pub seed: u64,
+    /// Samples for pixels whose first samples see more than one surface (silhouettes, the
+    /// light's border): adaptive antialiasing, stratified when a square; 0 turns it off
+    /// (default 64). Pixels inside one surface keep `spp` samples.
+    pub edge_spp: u32,
 }
 
 impl Default for RenderParams {
@@ -99,6 +103,7 @@ impl RenderParams {
             camera,
             shading: Shading::Smooth,
             seed: 0,
+            edge_spp: 64,
         }
     }
 }
@@ -149,6 +154,8 @@ pub fn render(
     let mut dirs: Vec<DVec3> = Vec::new();
     let mut hits: Vec<Option<Hit>> = Vec::new();
     let mut ignore: Vec<u32> = Vec::new();
+    // Per pixel: the smallest and largest surface id its samples saw (NO_ID for a miss).
+    let mut sig = vec![(0u32, 0u32); w * h];
     progress.start("render", h as u64);
     for row0 in (0..h).step_by(rows_per_batch) {
         let rows = rows_per_batch.min(h - row0);
@@ -183,16 +190,75 @@ pub fn render(
         hits.resize(n, None);
         vis.closest_hit_batch(&rays, &ignore, &mut hits);
         let out = &mut img.data[row0 * w..(row0 + rows) * w];
-        out.par_iter_mut().enumerate().for_each(|(p, px)| {
-            let mut sum = DVec3::ZERO;
-            for s in p * spp..(p + 1) * spp {
-                if let Some(hit) = hits[s] {
-                    sum += shader.radiosity(cam.origin, dirs[s], hit.id);
+        let sig_out = &mut sig[row0 * w..(row0 + rows) * w];
+        out.par_iter_mut()
+            .zip(sig_out.par_iter_mut())
+            .enumerate()
+            .for_each(|(p, (px, sg))| {
+                let mut sum = DVec3::ZERO;
+                let (mut lo, mut hi) = (u32::MAX, 0u32);
+                for s in p * spp..(p + 1) * spp {
+                    let surf = match hits[s] {
+                        Some(hit) => {
+                            sum += shader.radiosity(cam.origin, dirs[s], hit.id);
+                            mesh.surface[hit.id as usize].0
+                        }
+                        None => NO_ID,
+                    };
+                    lo = lo.min(surf);
+                    hi = hi.max(surf);
+                }
+                *sg = (lo, hi);
+                *px = (sum / (spp as f64 * PI)).as_vec3().to_array();
+            });
+        progress.inc(rows as u64);
+    }
+    // Adaptive antialiasing: a pixel whose samples, or whose neighbours' samples, saw more than
+    // one surface (a silhouette, a shadow-free border such as the light's edge) is resampled
+    // with `edge_spp` stratified samples. Looking at the neighbours catches thin features that
+    // all of the pixel's own first samples missed.
+    let edge_spp = params.edge_spp as usize;
+    if edge_spp > spp {
+        let k = (edge_spp as f64).sqrt().round() as usize;
+        let edge_strata = (k * k == edge_spp).then_some(k);
+        img.data.par_iter_mut().enumerate().for_each(|(pix, px)| {
+            let (x, y) = (pix % w, pix / w);
+            let (lo0, hi0) = sig[pix];
+            let mut edge = lo0 != hi0;
+            for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                    let (lo, hi) = sig[yy * w + xx];
+                    edge |= lo != lo0 || hi != hi0;
                 }
             }
-            *px = (sum / (spp as f64 * PI)).as_vec3().to_array();
+            if !edge {
+                return;
+            }
+            let mut sum = DVec3::ZERO;
+            for s in 0..edge_spp {
+                let (j1, j2) = (
+                    unit(params.seed, pix as u64, (spp + s) as u64, 0),
+                    unit(params.seed, pix as u64, (spp + s) as u64, 1),
+                );
+                let (ox, oy) = match edge_strata {
+                    Some(k) => (
+                        ((s % k) as f64 + j1) / k as f64,
+                        ((s / k) as f64 + j2) / k as f64,
+                    ),
+                    None => (j1, j2),
+                };
+                let d = cam.direction(x as f64 + ox, y as f64 + oy).normalize();
+                let ray = Ray {
+                    origin,
+                    dir: d.as_vec3(),
+                    tmax: f32::MAX,
+                };
+                if let Some(hit) = vis.closest_hit(&ray, NO_ID) {
+                    sum += shader.radiosity(cam.origin, d, hit.id);
+                }
+            }
+            *px = (sum / (edge_spp as f64 * PI)).as_vec3().to_array();
         });
-        progress.inc(rows as u64);
     }
     progress.finish();
     Ok(img)
