@@ -116,7 +116,6 @@ fn estimate(
         occ,
         p.vertices(),
         q.vertices(),
-        ignore,
         params.rays_per_side,
         key,
         s,

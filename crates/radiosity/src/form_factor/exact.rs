@@ -101,7 +101,6 @@ pub(crate) fn pair_g(
         occ,
         p.vertices(),
         q.vertices(),
-        ignore,
         params.rays_per_side,
         pair_key(a, b, params.seed),
         s,

@@ -32,6 +32,8 @@ pub struct Occluders {
     pub scale: f64,
     /// Shadow rays cast so far through this structure (for statistics).
     pub rays_cast: std::sync::atomic::AtomicU64,
+    /// The triangles packed for direct ray tests.
+    packed: Vec<[f32; 9]>,
 }
 
 impl Occluders {
@@ -48,11 +50,13 @@ impl Occluders {
         } else {
             1.0
         };
+        let packed = triangles.iter().map(crate::visibility::pack_triangle).collect();
         Occluders {
             vis,
             triangles,
             scale,
             rays_cast: Default::default(),
+            packed,
         }
     }
 }
@@ -112,6 +116,7 @@ pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
 pub struct Scratch {
     planes: Vec<DVec4>,
     candidates: Vec<u32>,
+    blockers: Vec<[f32; 9]>,
     pts_p: Vec<DVec3>,
     pts_q: Vec<DVec3>,
 }
@@ -170,21 +175,28 @@ pub fn may_be_occluded(
     //    outside one of them cannot block.
     hull_planes(p, q, eps, &mut s.planes);
     let planes = &s.planes;
-    s.candidates.iter().any(|&t| {
+    s.candidates.retain(|&t| {
         let tri = &occ.triangles[t as usize];
         !planes
             .iter()
             .any(|pl| tri.iter().all(|v| pl.truncate().dot(*v) + pl.w < 0.0))
-    })
+    });
+    // Keep the survivors for `visible_fraction`: no segment of the shaft can meet any other
+    // triangle, so shadow rays test these few directly instead of traversing the BVH.
+    s.blockers.clear();
+    s.blockers
+        .extend(s.candidates.iter().map(|&t| occ.packed[t as usize]));
+    !s.candidates.is_empty()
 }
 
 /// Kernel-weighted visible fraction of the lines between two polygons, from `n x n` stratified
-/// points on each (see the module header). `key` seeds the samples.
+/// points on each (see the module header). `key` seeds the samples. Must follow a call of
+/// [`may_be_occluded`] for the same pair with the same scratch (which leaves the only triangles
+/// that can block the pair in it).
 pub fn visible_fraction(
     occ: &Occluders,
     p: &[DVec3],
     q: &[DVec3],
-    ignore: [u32; 2],
     n: usize,
     key: u64,
     s: &mut Scratch,
@@ -212,7 +224,7 @@ pub fn visible_fraction(
             }
             total += k;
             rays += 1;
-            if occ.vis.occluded(&Ray::segment(x, y), ignore) {
+            if crate::visibility::ray_hits_any(&Ray::segment(x, y), &s.blockers) {
                 any_blocked = true;
             } else {
                 seen += k;

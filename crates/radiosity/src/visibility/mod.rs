@@ -176,6 +176,21 @@ impl Visibility {
     }
 }
 
+/// Packs a triangle for [`ray_hits_any`].
+pub fn pack_triangle(t: &[DVec3; 3]) -> [f32; 9] {
+    tri::pack(t)
+}
+
+/// Whether `ray` hits any of `triangles` (packed with [`pack_triangle`]) at a parameter in
+/// `(0, tmax)`, with the same watertight test as the BVH. For a handful of triangles already
+/// known to be the only candidates (shaft culling) this beats a traversal.
+pub fn ray_hits_any(ray: &Ray, triangles: &[[f32; 9]]) -> bool {
+    let r = tri::PreparedRay::new(ray.origin, ray.dir, ray.tmax);
+    triangles
+        .iter()
+        .any(|t| tri::intersect(&r, t, ray.tmax).is_some_and(|(tt, _, _)| tt > 0.0 && tt < ray.tmax))
+}
+
 #[cfg(test)]
 mod tests {
     use super::brute::BruteForce;
