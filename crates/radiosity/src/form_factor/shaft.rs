@@ -50,7 +50,10 @@ impl Occluders {
         } else {
             1.0
         };
-        let packed = triangles.iter().map(crate::visibility::pack_triangle).collect();
+        let packed = triangles
+            .iter()
+            .map(crate::visibility::pack_triangle)
+            .collect();
         Occluders {
             vis,
             triangles,

@@ -186,9 +186,9 @@ pub fn pack_triangle(t: &[DVec3; 3]) -> [f32; 9] {
 /// known to be the only candidates (shaft culling) this beats a traversal.
 pub fn ray_hits_any(ray: &Ray, triangles: &[[f32; 9]]) -> bool {
     let r = tri::PreparedRay::new(ray.origin, ray.dir, ray.tmax);
-    triangles
-        .iter()
-        .any(|t| tri::intersect(&r, t, ray.tmax).is_some_and(|(tt, _, _)| tt > 0.0 && tt < ray.tmax))
+    triangles.iter().any(|t| {
+        tri::intersect(&r, t, ray.tmax).is_some_and(|(tt, _, _)| tt > 0.0 && tt < ray.tmax)
+    })
 }
 
 #[cfg(test)]
