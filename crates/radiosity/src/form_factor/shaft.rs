@@ -292,3 +292,70 @@ mod count_tests {
         assert_eq!(out.len(), occ.triangles.len());
     }
 }
+
+#[cfg(test)]
+mod index_tests {
+    use super::*;
+
+    #[test]
+    fn convex_query_indices_are_build_indices() {
+        let scene = crate::testing::cornell_box();
+        let mesh = crate::mesh::Mesh::subdivide(&scene, crate::mesh::MeshParams::Coarse).unwrap();
+        let occ = Occluders::from_mesh(&mesh);
+        let mut out = Vec::new();
+        for (k, t) in occ.triangles.iter().enumerate() {
+            let c = (t[0] + t[1] + t[2]) / 3.0;
+            let planes: Vec<DVec4> = [DVec3::X, DVec3::Y, DVec3::Z]
+                .iter()
+                .flat_map(|a| {
+                    [
+                        DVec4::new(a.x, a.y, a.z, -a.dot(c) + 0.01),
+                        DVec4::new(-a.x, -a.y, -a.z, a.dot(c) + 0.01),
+                    ]
+                })
+                .collect();
+            occ.vis
+                .collect_in_convex(&planes, [u32::MAX, u32::MAX], &mut out);
+            assert!(out.contains(&(k as u32)), "triangle {k}: got {out:?}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod ray_tests {
+    use super::*;
+    use crate::sampling::Rng;
+
+    #[test]
+    fn direct_ray_tests_agree_with_the_bvh() {
+        let scene = crate::testing::cornell_box();
+        let mesh =
+            crate::mesh::Mesh::subdivide(&scene, crate::mesh::MeshParams::Elements(200)).unwrap();
+        let occ = Occluders::from_mesh(&mesh);
+        let (_, ids) = mesh.surface_triangles();
+        let mut rng = Rng::new(3);
+        let mut disagree = 0;
+        for _ in 0..20000 {
+            let a = (rng.next_u64() % mesh.len() as u64) as usize;
+            let b = (rng.next_u64() % mesh.len() as u64) as usize;
+            let (sa, sb) = (mesh.surface[a].0, mesh.surface[b].0);
+            if sa == sb {
+                continue;
+            }
+            let x = mesh.centroid[a];
+            let y = mesh.centroid[b];
+            let ray = Ray::segment(x, y);
+            let others: Vec<[f32; 9]> = occ
+                .packed
+                .iter()
+                .zip(&ids)
+                .filter(|(_, id)| **id != sa && **id != sb)
+                .map(|(t, _)| *t)
+                .collect();
+            if crate::visibility::ray_hits_any(&ray, &others) != occ.vis.occluded(&ray, [sa, sb]) {
+                disagree += 1;
+            }
+        }
+        assert_eq!(disagree, 0);
+    }
+}

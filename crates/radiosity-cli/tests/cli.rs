@@ -1,0 +1,138 @@
+//! The `radiosity` binary end to end: the commands, their outputs, and their errors.
+
+use std::process::Command;
+
+fn radiosity(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_radiosity"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+/// Two unit squares one unit apart, facing each other (Howell C-11: F = 0.199825).
+const PLATES: &str = "o bottom\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n\
+                      o top\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nf 8 7 6 5\n";
+
+#[test]
+fn view_factors_of_parallel_plates_match_c11() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("plates.obj");
+    std::fs::write(&obj, PLATES).unwrap();
+    let out = dir.path().join("f.json");
+    let o = radiosity(&[
+        "view-factors",
+        obj.to_str().unwrap(),
+        "--quiet",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(v["names"][0], "bottom");
+    let f = v["matrix"][0][1].as_f64().unwrap();
+    assert!((f - 0.199_824_9).abs() < 1e-6, "{f}");
+    assert_eq!(v["matrix"][0][0].as_f64().unwrap(), 0.0);
+    // CSV and NPY of the same.
+    let csv = dir.path().join("f.csv");
+    assert!(radiosity(&[
+        "view-factors",
+        obj.to_str().unwrap(),
+        "--quiet",
+        "-o",
+        csv.to_str().unwrap()
+    ])
+    .status
+    .success());
+    assert!(std::fs::read_to_string(&csv)
+        .unwrap()
+        .starts_with("from\\to,bottom,top"));
+}
+
+#[test]
+fn bad_input_names_file_and_line_and_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("bad.obj");
+    std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n").unwrap();
+    let o = radiosity(&["info", obj.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("bad.obj:4:") && err.contains("out of range"),
+        "{err}"
+    );
+    let o = radiosity(&["info", "no-such-scene"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cornell"));
+    let o = radiosity(&["render", "--solver", "magic", "-o", "x.png"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("gauss-seidel") && err.contains("southwell"),
+        "{err}"
+    );
+    let o = radiosity(&["render", "--bogus"]);
+    assert!(!o.status.success());
+}
+
+#[test]
+fn render_solve_and_export_write_their_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("c.png");
+    let stats = dir.path().join("s.json");
+    let o = radiosity(&[
+        "render",
+        "cornell",
+        "--quality",
+        "preview",
+        "--elements",
+        "300",
+        "--width",
+        "48",
+        "--height",
+        "48",
+        "--quiet",
+        "-o",
+        png.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    for phase in ["load", "mesh", "bvh", "form_factors", "solve", "render"] {
+        assert!(s["timings_s"][phase].as_f64().unwrap() >= 0.0, "{phase}");
+    }
+    assert!(s["converged"].as_bool().unwrap());
+
+    let sol = dir.path().join("sol.json");
+    let o = radiosity(&[
+        "solve",
+        "--elements",
+        "300",
+        "--quiet",
+        "-o",
+        sol.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&sol).unwrap()).unwrap();
+    let light = v["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == "light")
+        .unwrap();
+    // The light's radiosity is at least its emission pi * (17, 12, 4).
+    assert!(light["radiosity"][0].as_f64().unwrap() >= std::f64::consts::PI * 17.0);
+
+    let ply = dir.path().join("lit.ply");
+    let o = radiosity(&[
+        "export",
+        "--elements",
+        "300",
+        "--quiet",
+        "-o",
+        ply.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    assert!(std::fs::read(&ply).unwrap().starts_with(b"ply\n"));
+}
