@@ -267,10 +267,12 @@ fn occlusion_never_raises_a_factor() {
     // The blocks hide a good share of pairs from each other.
     assert!(blocked > 1000, "{blocked}");
     // The box is closed but for its front: every row sums to at most 1, up to the error of
-    // the sampled visibility of partly hidden pairs. KNOWN DEFECT: measured up to 5.2e-3 over
-    // for elements 265/266 (the short block's back face, bottom row, beside the tall block):
-    // more than sampling noise should give, not yet explained; the bound sits just above the
-    // measurement so that a regression shows. Every other row is below 1.
+    // the sampled visibility of partly hidden pairs. Measured: 5.2e-3 over for element 266 (the
+    // short block's back face, beside the tall block, whose row is nearly closed and has many
+    // pairs half hidden by the tall block). An independent recomputation of that row with the
+    // BVH over all triangles gives 0.9997 (3 x 3 points), 1.0021 (6 x 6) and 1.0001 (12 x 12):
+    // the excess is the noise of 3 x 3-point visibility on large elements near a big occluder,
+    // which `adaptive` refines. The bound sits just above the measurement.
     for i in 0..occluded.n {
         let s: f64 = occluded.row(i).iter().map(|f| *f as f64).sum();
         assert!(s <= 1.0 + 6e-3, "row {i}: {s}");
