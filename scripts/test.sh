@@ -8,5 +8,5 @@ if ! command -v cargo >/dev/null 2>&1; then
   # shellcheck disable=SC1091
   source "$HOME/.cargo/env"
 fi
-cargo test --workspace --all-targets
 cargo test --workspace --doc
+cargo test --workspace --all-targets
