@@ -324,3 +324,52 @@ fn convergence_table() {
         );
     }
 }
+
+/// The hemicube against the `exact` method on the Cornell matrix: per-row relative error
+/// |sum_j |F_h - F_e|| / sum_j F_e, mean and worst over rows, as the resolution grows.
+#[test]
+#[ignore = "measurement printout: cargo test --release --test hemicube -- --ignored cornell_rows --nocapture"]
+fn cornell_rows_against_exact() {
+    use radiosity::form_factor::{self, MethodSettings, Occluders};
+    use radiosity::progress::NoProgress;
+    let scene = radiosity::testing::cornell_box();
+    let mesh = radiosity::Mesh::subdivide(&scene, radiosity::MeshParams::Elements(1000)).unwrap();
+    let occ = Occluders::from_mesh(&mesh);
+    let mut settings = MethodSettings::default();
+    settings.exact.rays_per_side = 4;
+    let exact = form_factor::method_by_name("exact", &mesh, &occ, &settings)
+        .unwrap()
+        .matrix(1 << 32, &NoProgress)
+        .unwrap();
+    for res in [32, 64, 128, 256, 512] {
+        settings.hemicube.res = res;
+        let h = form_factor::method_by_name("hemicube", &mesh, &occ, &settings)
+            .unwrap()
+            .matrix(1 << 32, &NoProgress)
+            .unwrap();
+        let (mut mean, mut worst, mut rows) = (0.0f64, 0.0f64, 0usize);
+        let mut errs = Vec::new();
+        for i in 0..exact.n {
+            let (mut d, mut s) = (0.0f64, 0.0f64);
+            for j in 0..exact.n {
+                d += (h.get(i, j) as f64 - exact.get(i, j) as f64).abs();
+                s += exact.get(i, j) as f64;
+            }
+            if s < 1e-6 {
+                continue; // an element that sees nothing (the floor under a block)
+            }
+            let e = d / s;
+            rows += 1;
+            mean += e;
+            worst = worst.max(e);
+            errs.push(e);
+        }
+        errs.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        eprintln!(
+            "res {res:4}: row L1 error mean {:.2}%, median {:.2}%, worst {:.2}% ({rows} rows)",
+            100.0 * mean / rows as f64,
+            100.0 * errs[errs.len() / 2],
+            100.0 * worst
+        );
+    }
+}
