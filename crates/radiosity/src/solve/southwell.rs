@@ -133,6 +133,65 @@ impl<'a> Southwell<'a> {
         Ok(me)
     }
 
+    /// `k` shots at once: the `k` elements with the most unshot power shoot the unshot
+    /// radiosity they hold now; their columns are computed in parallel (what makes shooting
+    /// with on-demand hemicubes use every core), then applied one after the other. Energy they
+    /// receive from each other in the batch stays unshot for later. `k = 1` is [`Self::shoot`].
+    pub fn shoot_batch(&mut self, k: usize) -> Result<()> {
+        use rayon::prelude::*;
+        let n = self.b.len();
+        if n == 0 {
+            return Ok(());
+        }
+        if k <= 1 {
+            return self.shoot();
+        }
+        let sys = &self.system;
+        let mut order: Vec<(f64, usize)> = (0..n)
+            .map(|i| (sys.area[i] * l1(self.unshot[i]), i))
+            .filter(|(p, _)| *p > 0.0)
+            .collect();
+        let k = k.min(order.len());
+        if k == 0 {
+            return Ok(());
+        }
+        order.select_nth_unstable_by(k - 1, |a, b| b.0.total_cmp(&a.0));
+        let shooters: Vec<usize> = order[..k].iter().map(|(_, i)| *i).collect();
+        let transport = self.transport;
+        let columns: Vec<Vec<f32>> = shooters
+            .par_iter()
+            .map(|&j| {
+                let mut c = vec![0.0f32; n];
+                transport.column(j, &mut c);
+                c
+            })
+            .collect();
+        for (&j, column) in shooters.iter().zip(&columns) {
+            let s = self.w * self.unshot[j];
+            self.unshot[j] -= s;
+            for i in 0..n {
+                let d = sys.rho[i] * (column[i] as f64 * s);
+                self.b[i] += d;
+                self.unshot[i] += d;
+            }
+            self.shots += 1;
+        }
+        let (mut unshot_power, mut power, mut best, mut next) = (0.0, 0.0, -1.0, 0);
+        for i in 0..n {
+            let p = sys.area[i] * l1(self.unshot[i]);
+            unshot_power += p;
+            power += sys.area[i] * l1(self.b[i]);
+            if p > best {
+                best = p;
+                next = i;
+            }
+        }
+        self.unshot_power = unshot_power;
+        self.power = power;
+        self.next = next;
+        check_finite("southwell", self.residual())
+    }
+
     /// One shot from the element with the most unshot power.
     pub fn shoot(&mut self) -> Result<()> {
         let n = self.b.len();
@@ -201,11 +260,21 @@ impl Solver for Southwell<'_> {
     }
 
     fn step(&mut self) -> Result<()> {
-        for _ in 0..self.shots_per_step {
+        // Shots in batches of one per thread when the columns are computed on demand (a
+        // hemicube each): the batch's columns come in parallel. A stored matrix gives columns
+        // cheaply, so it keeps strict one-at-a-time Southwell order.
+        let batch = if self.transport.dense().is_some() {
+            1
+        } else {
+            rayon::current_num_threads()
+        };
+        let start = self.shots;
+        while self.shots - start < self.shots_per_step {
             if self.converged() {
                 break;
             }
-            self.shoot()?;
+            let k = batch.min(self.shots_per_step - (self.shots - start));
+            self.shoot_batch(k)?;
         }
         self.iterations += 1;
         Ok(())
@@ -306,6 +375,38 @@ mod tests {
     }
 
     /// The element shot is always the one with the most unshot power.
+    #[test]
+    fn batched_shooting_converges_to_the_same_answer() {
+        use crate::transport::synthetic::RandomReciprocal;
+        use crate::transport::OnDemand;
+        let method = RandomReciprocal::open(40, 9, 0.6);
+        let transport = OnDemand::new(&method);
+        let area = method.areas().to_vec();
+        let rho = vec![DVec3::new(0.5, 0.7, 0.3); 40];
+        let e: Vec<DVec3> = (0..40).map(|i| DVec3::splat((i % 3) as f64)).collect();
+        let system = System::new(&area, &rho, &e);
+        let params = SolveParams {
+            tolerance: 1e-10,
+            max_iterations: 10_000,
+            ..SolveParams::default()
+        };
+        let mut one = Southwell::new(system, &transport, &params).unwrap();
+        let mut many = Southwell::new(system, &transport, &params).unwrap();
+        while !one.converged() {
+            one.shoot().unwrap();
+        }
+        let before = many.unshot_power();
+        many.shoot_batch(4).unwrap();
+        assert_eq!(many.shots(), 4);
+        assert!(many.unshot_power() < before);
+        while !many.converged() {
+            many.shoot_batch(4).unwrap();
+        }
+        for (a, b) in one.radiosity().iter().zip(many.radiosity()) {
+            assert!((*a - *b).abs().max_element() < 1e-8 * (1.0 + a.abs().max_element()));
+        }
+    }
+
     #[test]
     fn shoots_the_brightest_first() {
         let method = Enclosure::new(vec![1.0, 1.0, 4.0]).unwrap();
