@@ -7,43 +7,12 @@ use radiosity::form_factor::FormFactorMethod;
 use radiosity::ids::{MaterialId, ObjectId};
 use radiosity::scene::{Material, Object, Scene};
 use radiosity::{testing, ElementId, Mesh, MeshParams};
+mod common;
+
 use std::f64::consts::PI;
 
 fn grey() -> Material {
     Material::default_grey()
-}
-
-/// C-11: parallel, directly opposed rectangles `a x b` at distance `c`.
-fn parallel_rects(a: f64, b: f64, c: f64) -> f64 {
-    let (x, y) = (a / c, b / c);
-    let (x2, y2) = (x * x, y * y);
-    2.0 / (PI * x * y)
-        * (0.5 * ((1.0 + x2) * (1.0 + y2) / (1.0 + x2 + y2)).ln()
-            + x * (1.0 + y2).sqrt() * (x / (1.0 + y2).sqrt()).atan()
-            + y * (1.0 + x2).sqrt() * (y / (1.0 + x2).sqrt()).atan()
-            - x * x.atan()
-            - y * y.atan())
-}
-
-/// C-14: from rectangle 1 (`w` wide, edge `l`) to a perpendicular rectangle 2 (`h` high, same
-/// edge `l`) sharing that edge.
-fn perpendicular_rects(w: f64, h: f64, l: f64) -> f64 {
-    let (w, h) = (w / l, h / l);
-    let (w2, h2) = (w * w, h * h);
-    let s = (w2 + h2).sqrt();
-    let a = (1.0 + w2) * (1.0 + h2) / (1.0 + w2 + h2);
-    let b = (w2 * (1.0 + w2 + h2) / ((1.0 + w2) * (w2 + h2))).powf(w2);
-    let c = (h2 * (1.0 + w2 + h2) / ((1.0 + h2) * (h2 + w2))).powf(h2);
-    1.0 / (PI * w)
-        * (w * (1.0 / w).atan() + h * (1.0 / h).atan() - s * (1.0 / s).atan()
-            + 0.25 * (a * b * c).ln())
-}
-
-/// Coaxial parallel discs of radii `r1`, `r2` at distance `d`: F_12.
-fn coaxial_discs(r1: f64, r2: f64, d: f64) -> f64 {
-    let (a, b) = (r1 / d, r2 / d);
-    let x = 1.0 + (1.0 + b * b) / (a * a);
-    0.5 * (x - (x * x - 4.0 * (b / a).powi(2)).sqrt())
 }
 
 /// A disc of radius `r` (an `n`-gon of the same area, as `n` fan triangles; the factor of
@@ -202,10 +171,10 @@ fn occluded_reference(m: usize) -> f64 {
 #[test]
 fn analytic_formulas_are_right() {
     // Known catalogue values: unit squares 1 apart 0.1998; perpendicular unit squares 0.2000.
-    assert!((parallel_rects(1.0, 1.0, 1.0) - 0.19982).abs() < 1e-4);
-    assert!((perpendicular_rects(1.0, 1.0, 1.0) - 0.20004).abs() < 1e-4);
+    assert!((common::c11(1.0, 1.0, 1.0) - 0.19982).abs() < 1e-4);
+    assert!((common::c14(1.0, 1.0, 1.0) - 0.20004).abs() < 1e-4);
     // Discs: equal radii 1 at distance 1: (3 - sqrt 5) / 2.
-    assert!((coaxial_discs(1.0, 1.0, 1.0) - (3.0 - 5f64.sqrt()) / 2.0).abs() < 1e-12);
+    assert!((common::c41(1.0, 1.0, 1.0) - (3.0 - 5f64.sqrt()) / 2.0).abs() < 1e-12);
     // Numeric reference without the blocker is C-11.
     let m = 200;
     let mut s = 0.0;
@@ -215,15 +184,15 @@ fn analytic_formulas_are_right() {
             s += point_to_rect(-px, 1.0 - px, -py, 1.0 - py, 1.0);
         }
     }
-    assert!((s / (m * m) as f64 - parallel_rects(1.0, 1.0, 1.0)).abs() < 2e-5);
+    assert!((s / (m * m) as f64 - common::c11(1.0, 1.0, 1.0)).abs() < 2e-5);
 }
 
 /// Relative error of the hemicube object factor for one case.
 fn case_error(case: &str, res: usize, sender_edge: f64, jitter: Option<u64>) -> f64 {
     let (scene, want) = match case {
-        "parallel" => (parallel_scene(), parallel_rects(1.0, 1.0, 1.0)),
-        "perpendicular" => (perpendicular_scene(), perpendicular_rects(1.0, 1.0, 1.0)),
-        "discs" => (disc_scene(), coaxial_discs(1.0, 0.7, 0.8)),
+        "parallel" => (parallel_scene(), common::c11(1.0, 1.0, 1.0)),
+        "perpendicular" => (perpendicular_scene(), common::c14(1.0, 1.0, 1.0)),
+        "discs" => (disc_scene(), common::c41(1.0, 0.7, 0.8)),
         _ => (occluded_scene(), occluded_reference(400)),
     };
     // The fan triangles of the discs are long and thin: mesh them coarser (about as many
