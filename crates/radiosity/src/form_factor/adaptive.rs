@@ -236,11 +236,7 @@ impl FormFactorMethod for Adaptive<'_> {
     }
 
     fn row(&self, i: ElementId, out: &mut [f32]) {
-        let mut s = Scratch::default();
-        let ai = self.area(i);
-        for (j, f) in out.iter_mut().enumerate() {
-            *f = (self.pair(i, ElementId::from(j), &mut s) / ai) as f32;
-        }
+        super::exact::symmetric_row(self.mesh, i, out, |a, b, s| self.pair_ordered(a, b, s));
     }
 
     fn matrix(&self, limit_bytes: u128, progress: &dyn Progress) -> Result<FormFactorMatrix> {

@@ -154,6 +154,21 @@ where
     Ok(m)
 }
 
+/// Fills row `i` from a symmetric pair function G(a, b), a < b (the pair is put in canonical
+/// order, so a row agrees with the matrix to the bit): F_ij = G / A_i.
+pub(crate) fn symmetric_row<F>(mesh: &Mesh, i: ElementId, out: &mut [f32], g: F)
+where
+    F: Fn(ElementId, ElementId, &mut Scratch) -> f64,
+{
+    let mut s = Scratch::default();
+    let ai = mesh.area[i.index()];
+    for (j, f) in out.iter_mut().enumerate() {
+        let j = ElementId::from(j);
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        *f = (g(a, b, &mut s) / ai) as f32;
+    }
+}
+
 impl FormFactorMethod for Exact<'_> {
     fn name(&self) -> &'static str {
         "exact"
@@ -168,11 +183,9 @@ impl FormFactorMethod for Exact<'_> {
     }
 
     fn row(&self, i: ElementId, out: &mut [f32]) {
-        let mut s = Scratch::default();
-        let ai = self.area(i);
-        for (j, f) in out.iter_mut().enumerate() {
-            *f = (self.pair(i, ElementId::from(j), &mut s) / ai) as f32;
-        }
+        symmetric_row(self.mesh, i, out, |a, b, s| {
+            pair_g(self.mesh, self.occ, a, b, &self.params, s)
+        });
     }
 
     fn matrix(&self, limit_bytes: u128, progress: &dyn Progress) -> Result<FormFactorMatrix> {
