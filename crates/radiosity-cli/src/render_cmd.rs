@@ -118,10 +118,11 @@ struct Run {
     start: Instant,
 }
 
-fn run_solve(a: &SolveArgs) -> Result<Run> {
+fn run_solve(a: &SolveArgs, indirect: bool) -> Result<Run> {
     set_threads(a.threads)?;
     let start = Instant::now();
-    let opts = a.options()?;
+    let mut opts = a.options()?;
+    opts.indirect = indirect;
     let t = Instant::now();
     let scene = crate::load_scene(&a.scene, a.quiet)?;
     let load = t.elapsed().as_secs_f64();
@@ -244,6 +245,13 @@ pub struct RenderArgs {
     /// Smooth (Gouraud) or flat (constant elements) shading.
     #[arg(long, default_value = "smooth", value_parser = ["smooth", "flat"])]
     pub shading: String,
+    /// Direct light: `pixel` recomputes it at every pixel sample (exact shadows; the element
+    /// solution gives the indirect light), `mesh` shows the element solution alone.
+    #[arg(long, default_value = "pixel", value_parser = ["pixel", "mesh"])]
+    pub direct: String,
+    /// Shadow rays per emitting surface per pixel sample with `--direct pixel` (a square).
+    #[arg(long, default_value_t = 4)]
+    pub light_samples: u32,
 }
 
 fn camera_for(a: &RenderArgs, scene: &Scene) -> Result<Camera> {
@@ -290,7 +298,13 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
         tonemap: Tonemap::from_name(&a.tonemap)?,
     };
     let shading = Shading::from_name(&a.shading)?;
-    let run = run_solve(&a.solve)?;
+    let per_pixel = a.direct == "pixel";
+    if per_pixel && a.light_samples == 0 {
+        return Err(Error::InvalidArgument(
+            "--light-samples must be at least 1".into(),
+        ));
+    }
+    let run = run_solve(&a.solve, per_pixel)?;
     let mut timings = run.solved.timings;
     let t = Instant::now();
     let vis = pipeline::element_visibility(&run.solved.mesh);
@@ -305,10 +319,19 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
         edge_spp: a.edge_spp,
     };
     let t = Instant::now();
-    let image = render::render(
+    let direct = match &run.solved.indirect {
+        Some(ind) if per_pixel => Some(render::DirectLight::new(
+            &run.solved.mesh,
+            ind,
+            a.light_samples,
+        )?),
+        _ => None,
+    };
+    let (image, light_rays) = render::render_with(
         &run.solved.mesh,
         &vis,
         &run.solved.solution.b,
+        direct.as_ref(),
         &params,
         &run.bar,
     )?;
@@ -318,6 +341,7 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
         let extra = serde_json::json!({
             "width": a.width, "height": a.height, "spp": params.spp,
             "primary_rays": (a.width * a.height) as u64 * params.spp as u64,
+            "direct": a.direct, "light_shadow_rays": light_rays,
         });
         write_json(p, &stats_json(&run, &timings, extra))?;
     }
@@ -342,9 +366,9 @@ pub struct SolveCmdArgs {
 
 /// Runs `radiosity solve`.
 pub fn solve_cmd(a: SolveCmdArgs) -> Result<()> {
-    let run = run_solve(&a.solve)?;
+    let run = run_solve(&a.solve, false)?;
     let timings = run.solved.timings;
-    let objects = pipeline::object_radiosity(&run.solved.mesh, &run.solved.solution.b);
+    let objects = run.solved.object_radiosity();
     let mut v = serde_json::json!({
         "objects": objects,
         "stats": stats_json(&run, &timings, serde_json::json!({})),
@@ -408,7 +432,7 @@ pub fn export_cmd(a: ExportArgs) -> Result<()> {
         exposure: a.exposure,
         tonemap: Tonemap::from_name(&a.tonemap)?,
     };
-    let run = run_solve(&a.solve)?;
+    let run = run_solve(&a.solve, false)?;
     let format = if a.ascii {
         io::PlyFormat::Ascii
     } else {

@@ -38,6 +38,7 @@
 //! ```
 
 pub mod error;
+pub mod exposure;
 pub mod form_factor;
 pub mod geometry;
 pub mod ids;

@@ -5,15 +5,17 @@
 //! image samples together (obvhs-style presets over knobs); every knob can still be set.
 
 use crate::error::{Error, Result};
+use crate::exposure;
 use crate::form_factor::{self, MethodSettings, Occluders};
 use crate::ids::ElementId;
 use crate::mesh::{Mesh, MeshParams};
 use crate::progress::Progress;
 use crate::scene::Scene;
 use crate::solve::{self, Solution, SolveParams, SolverKind, System};
-use crate::transport::{DenseTransport, OnDemand};
+use crate::transport::{DenseTransport, OnDemand, RowScaled, Transport};
 use crate::visibility::Visibility;
 use glam::DVec3;
+use rayon::prelude::*;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -102,6 +104,12 @@ pub struct SolveOptions {
     pub store_matrix: Option<bool>,
     /// Memory limit of a stored matrix, bytes.
     pub matrix_limit_bytes: u128,
+    /// Let partly covered elements reflect from their exposed part only ([`crate::exposure`]);
+    /// applies to the area-integrated methods (`exact`, `adaptive`), not to `hemicube`.
+    pub exposure: bool,
+    /// Also compute every element's indirect irradiance ([`indirect_irradiance`]), for
+    /// rendering with direct light per pixel ([`crate::render::DirectLight`]).
+    pub indirect: bool,
 }
 
 impl SolveOptions {
@@ -120,6 +128,8 @@ impl SolveOptions {
             },
             store_matrix: None,
             matrix_limit_bytes: form_factor::DEFAULT_MATRIX_LIMIT_BYTES,
+            indirect: false,
+            exposure: true,
         }
     }
 }
@@ -153,6 +163,37 @@ pub struct Solved {
     pub shadow_rays: u64,
     /// Whether the matrix was stored.
     pub stored_matrix: bool,
+    /// Per element, the indirect irradiance (when [`SolveOptions::indirect`]).
+    pub indirect: Option<Vec<DVec3>>,
+    /// Per element, the area the system used: the exposed area ([`crate::exposure`]), or the
+    /// element's area. `b_i` is the radiosity of that part.
+    pub areas: Vec<f64>,
+}
+
+impl Solved {
+    /// Area-mean radiosity of every object, hidden parts counted as black
+    /// (`sum a_i b_i / sum A_i`).
+    pub fn object_radiosity(&self) -> Vec<ObjectRadiosity> {
+        let k = self.mesh.objects.len();
+        let mut area = vec![0.0; k];
+        let mut power = vec![DVec3::ZERO; k];
+        for (e, be) in self.solution.b.iter().enumerate() {
+            let o = self.mesh.object(ElementId::from(e)).index();
+            area[o] += self.mesh.area[e];
+            power[o] += self.areas[e] * *be;
+        }
+        (0..k)
+            .map(|o| ObjectRadiosity {
+                name: self.mesh.objects[o].name.clone(),
+                area: area[o],
+                radiosity: if area[o] > 0.0 {
+                    (power[o] / area[o]).to_array()
+                } else {
+                    [0.0; 3]
+                },
+            })
+            .collect()
+    }
 }
 
 /// Meshes, computes form factors and solves.
@@ -169,25 +210,61 @@ pub fn solve_scene(scene: &Scene, opts: &SolveOptions, progress: &dyn Progress) 
     let method = form_factor::method_by_name(&opts.method, &mesh, &occ, &opts.settings)?;
     let rho = mesh.rho();
     let emission = mesh.emission();
-    let system = System::new(&mesh.area, &rho, &emission);
+    let t = Instant::now();
+    let (areas, scale) = if opts.exposure && opts.method != "hemicube" {
+        let x = exposure::exposed_fractions(&mesh, &occ.vis, opts.settings.exact.seed);
+        let a = exposure::exposed_areas(&mesh.area, &x);
+        let s: Vec<f64> = mesh
+            .area
+            .iter()
+            .zip(&a)
+            .map(|(&full, &e)| full / e)
+            .collect();
+        (a, s.iter().any(|&v| v != 1.0).then_some(s))
+    } else {
+        (mesh.area.clone(), None)
+    };
+    timings.bvh += t.elapsed().as_secs_f64();
+    let system = System::new(&areas, &rho, &emission);
     let store = opts
         .store_matrix
         .unwrap_or(!(opts.solver == SolverKind::Southwell && opts.method == "hemicube"));
-    let solution = if store {
+    let (solution, indirect) = if store {
         let t = Instant::now();
-        let m = method.matrix(opts.matrix_limit_bytes, progress)?;
+        let mut m = method.matrix(opts.matrix_limit_bytes, progress)?;
+        if let Some(s) = &scale {
+            let n = m.n;
+            m.data
+                .par_chunks_mut(n.max(1))
+                .zip(s.par_iter())
+                .for_each(|(row, &si)| row.iter_mut().for_each(|f| *f = (*f as f64 * si) as f32));
+        }
         timings.form_factors = t.elapsed().as_secs_f64();
         let transport = DenseTransport::new(m)?;
         let t = Instant::now();
         let s = solve::solve(opts.solver, &system, &transport, &opts.solve, progress)?;
+        let ind = opts
+            .indirect
+            .then(|| indirect_irradiance(&mesh, &transport, &s.b));
         timings.solve = t.elapsed().as_secs_f64();
-        s
+        (s, ind)
     } else {
-        let transport = OnDemand::new(method.as_ref());
+        let on_demand = OnDemand::new(method.as_ref());
+        let scaled;
+        let transport: &dyn Transport = match &scale {
+            Some(sc) => {
+                scaled = RowScaled::new(&on_demand, sc)?;
+                &scaled
+            }
+            None => &on_demand,
+        };
         let t = Instant::now();
-        let s = solve::solve(opts.solver, &system, &transport, &opts.solve, progress)?;
+        let s = solve::solve(opts.solver, &system, transport, &opts.solve, progress)?;
+        let ind = opts
+            .indirect
+            .then(|| indirect_irradiance(&mesh, transport, &s.b));
         timings.solve = t.elapsed().as_secs_f64();
-        s
+        (s, ind)
     };
     let shadow_rays = occ.rays_cast.load(std::sync::atomic::Ordering::Relaxed);
     drop(method);
@@ -197,7 +274,39 @@ pub fn solve_scene(scene: &Scene, opts: &SolveOptions, progress: &dyn Progress) 
         timings,
         shadow_rays,
         stored_matrix: store,
+        indirect,
+        areas,
     })
+}
+
+/// Every element's indirect irradiance: the irradiance the solution `b` carries,
+/// `H_i = (b_i - E_i) / rho_i` (per channel; 0 where `rho_i` is 0), minus the part that comes
+/// straight from emission, `sum_{j emitting} f_ij E_j`, clamped at 0. One column of `transport`
+/// per emitting element (a strided read of a stored matrix; one row computed on demand
+/// otherwise). For an unconverged solution it is the indirect light that solution carries.
+pub fn indirect_irradiance(mesh: &Mesh, transport: &dyn Transport, b: &[DVec3]) -> Vec<DVec3> {
+    let rho = mesh.rho();
+    let e = mesh.emission();
+    let n = mesh.len();
+    let mut h: Vec<DVec3> = (0..n)
+        .map(|i| {
+            let r = b[i] - e[i];
+            let div = |x: f64, p: f64| if p > 0.0 { x / p } else { 0.0 };
+            DVec3::new(div(r.x, rho[i].x), div(r.y, rho[i].y), div(r.z, rho[i].z))
+        })
+        .collect();
+    let mut col = vec![0.0f32; n];
+    for (j, ej) in e.iter().enumerate() {
+        if ej.max_element() <= 0.0 {
+            continue;
+        }
+        transport.column(j, &mut col);
+        for (hi, &f) in h.iter_mut().zip(&col) {
+            *hi -= f as f64 * *ej;
+        }
+    }
+    h.iter_mut().for_each(|x| *x = x.max(DVec3::ZERO));
+    h
 }
 
 /// The closest-hit structure for rendering: a BVH over the element triangles (ids = elements).

@@ -25,8 +25,10 @@
 //! rays (rayon), plus O(elements + vertices) for the vertex radiosity. Memory O(pixels + batch).
 
 pub mod camera;
+pub mod direct;
 
 pub use camera::{auto_camera, PinholeCamera};
+pub use direct::DirectLight;
 
 use crate::error::{Error, Result};
 use crate::io::Image;
@@ -37,6 +39,7 @@ use crate::visibility::{Hit, Ray, Visibility, NO_ID};
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 use std::f64::consts::PI;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// How radiosity is reconstructed over an element.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -108,6 +111,10 @@ impl RenderParams {
     }
 }
 
+/// Pixels on the border of an emitter (the largest contrast in most images) get this many times
+/// `edge_spp` samples.
+const LIGHT_BORDER_FACTOR: usize = 16;
+
 /// Rays per parallel batch.
 const BATCH_RAYS: usize = 1 << 16;
 
@@ -121,6 +128,20 @@ pub fn render(
     params: &RenderParams,
     progress: &dyn Progress,
 ) -> Result<Image> {
+    Ok(render_with(mesh, vis, b, None, params, progress)?.0)
+}
+
+/// [`render`], with direct light recomputed at every pixel sample when `direct` is given (see
+/// [`direct`]): the radiosity at a hit is then `E + rho (H_direct + H_indirect)` instead of the
+/// interpolated `b`. Returns the image and the number of shadow rays cast.
+pub fn render_with(
+    mesh: &Mesh,
+    vis: &Visibility,
+    b: &[DVec3],
+    direct: Option<&DirectLight>,
+    params: &RenderParams,
+    progress: &dyn Progress,
+) -> Result<(Image, u64)> {
     check_len(mesh, b)?;
     if params.spp == 0 {
         return Err(Error::InvalidArgument(
@@ -142,6 +163,10 @@ pub fn render(
         mesh,
         b,
         vertex_b: vertex_b.as_deref(),
+        direct,
+        smooth: params.shading == Shading::Smooth,
+        seed: params.seed,
+        rays: AtomicU64::new(0),
     };
     let strata = {
         let k = (spp as f64).sqrt().round() as usize;
@@ -154,8 +179,14 @@ pub fn render(
     let mut dirs: Vec<DVec3> = Vec::new();
     let mut hits: Vec<Option<Hit>> = Vec::new();
     let mut ignore: Vec<u32> = Vec::new();
-    // Per pixel: the smallest and largest surface id its samples saw (NO_ID for a miss).
-    let mut sig = vec![(0u32, 0u32); w * h];
+    // Per pixel: the smallest and largest surface id its samples saw (NO_ID for a miss), and
+    // flags: 1 = a sample saw an emitter, 2 = one saw something else (or nothing).
+    let mut sig = vec![(0u32, 0u32, 0u8); w * h];
+    let emissive: Vec<bool> = mesh
+        .emission()
+        .iter()
+        .map(|e| e.max_element() > 0.0)
+        .collect();
     progress.start("render", h as u64);
     for row0 in (0..h).step_by(rows_per_batch) {
         let rows = rows_per_batch.min(h - row0);
@@ -197,10 +228,20 @@ pub fn render(
             .for_each(|(p, (px, sg))| {
                 let mut sum = DVec3::ZERO;
                 let (mut lo, mut hi) = (u32::MAX, 0u32);
+                let mut flags = 0u8;
                 for s in p * spp..(p + 1) * spp {
+                    flags |= match hits[s] {
+                        Some(hit) if emissive[hit.id as usize] => 1,
+                        _ => 2,
+                    };
                     let surf = match hits[s] {
                         Some(hit) => {
-                            sum += shader.radiosity(cam.origin, dirs[s], hit.id);
+                            sum += shader.radiosity(
+                                cam.origin,
+                                dirs[s],
+                                hit.id,
+                                (row0 * w * spp + s) as u64,
+                            );
                             mesh.surface[hit.id as usize].0
                         }
                         None => NO_ID,
@@ -208,60 +249,89 @@ pub fn render(
                     lo = lo.min(surf);
                     hi = hi.max(surf);
                 }
-                *sg = (lo, hi);
+                *sg = (lo, hi, flags);
                 *px = (sum / (spp as f64 * PI)).as_vec3().to_array();
             });
         progress.inc(rows as u64);
     }
     // Adaptive antialiasing: a pixel whose samples, or whose neighbours' samples, saw more than
     // one surface (a silhouette, a shadow-free border such as the light's edge) is resampled
-    // with `edge_spp` stratified samples. Looking at the neighbours catches thin features that
-    // all of the pixel's own first samples missed.
+    // with `edge_spp` stratified samples (`LIGHT_BORDER_FACTOR` times that next to an
+    // emitter's border, where the contrast is largest). Looking at the neighbours catches thin
+    // features that all of the pixel's own first samples missed.
     let edge_spp = params.edge_spp as usize;
     if edge_spp > spp {
-        let k = (edge_spp as f64).sqrt().round() as usize;
-        let edge_strata = (k * k == edge_spp).then_some(k);
         img.data.par_iter_mut().enumerate().for_each(|(pix, px)| {
             let (x, y) = (pix % w, pix / w);
-            let (lo0, hi0) = sig[pix];
+            let (lo0, hi0, _) = sig[pix];
             let mut edge = lo0 != hi0;
+            let mut seen = 0u8;
             for yy in y.saturating_sub(1)..(y + 2).min(h) {
                 for xx in x.saturating_sub(1)..(x + 2).min(w) {
-                    let (lo, hi) = sig[yy * w + xx];
+                    let (lo, hi, f) = sig[yy * w + xx];
                     edge |= lo != lo0 || hi != hi0;
+                    seen |= f;
                 }
             }
             if !edge {
                 return;
             }
-            let mut sum = DVec3::ZERO;
-            for s in 0..edge_spp {
-                let (j1, j2) = (
-                    unit(params.seed, pix as u64, (spp + s) as u64, 0),
-                    unit(params.seed, pix as u64, (spp + s) as u64, 1),
-                );
-                let (ox, oy) = match edge_strata {
-                    Some(k) => (
-                        ((s % k) as f64 + j1) / k as f64,
-                        ((s / k) as f64 + j2) / k as f64,
-                    ),
-                    None => (j1, j2),
-                };
-                let d = cam.direction(x as f64 + ox, y as f64 + oy).normalize();
-                let ray = Ray {
-                    origin,
-                    dir: d.as_vec3(),
-                    tmax: f32::MAX,
-                };
-                if let Some(hit) = vis.closest_hit(&ray, NO_ID) {
-                    sum += shader.radiosity(cam.origin, d, hit.id);
+            // `count` stratified samples numbered from `first`: their sum, and whether they saw
+            // an emitter and something else (a light's border, where the contrast is largest).
+            let sample = |count: usize, first: usize| {
+                let k = (count as f64).sqrt().round() as usize;
+                let strata = (k * k == count).then_some(k);
+                let mut sum = DVec3::ZERO;
+                let (mut lit, mut other) = (false, false);
+                for s in 0..count {
+                    let (j1, j2) = (
+                        unit(params.seed, pix as u64, (first + s) as u64, 0),
+                        unit(params.seed, pix as u64, (first + s) as u64, 1),
+                    );
+                    let (ox, oy) = match strata {
+                        Some(k) => (
+                            ((s % k) as f64 + j1) / k as f64,
+                            ((s / k) as f64 + j2) / k as f64,
+                        ),
+                        None => (j1, j2),
+                    };
+                    let d = cam.direction(x as f64 + ox, y as f64 + oy).normalize();
+                    let ray = Ray {
+                        origin,
+                        dir: d.as_vec3(),
+                        tmax: f32::MAX,
+                    };
+                    match vis.closest_hit(&ray, NO_ID) {
+                        Some(hit) => {
+                            let key = ((pix * (1 << 20) + first + s) as u64) | (1 << 63);
+                            sum += shader.radiosity(cam.origin, d, hit.id, key);
+                            if emissive[hit.id as usize] {
+                                lit = true;
+                            } else {
+                                other = true;
+                            }
+                        }
+                        None => other = true,
+                    }
                 }
+                (sum, lit && other)
+            };
+            // Near a light's border (an emitter and something else in the neighbourhood, or in
+            // the pixel's own edge samples) the pixel gets `LIGHT_BORDER_FACTOR` times more.
+            let (mut sum, mut light_border) = (DVec3::ZERO, seen == 3);
+            let mut count = edge_spp;
+            if !light_border {
+                (sum, light_border) = sample(edge_spp, spp);
             }
-            *px = (sum / (edge_spp as f64 * PI)).as_vec3().to_array();
+            if light_border {
+                count = edge_spp * LIGHT_BORDER_FACTOR;
+                sum = sample(count, spp + edge_spp).0;
+            }
+            *px = (sum / (count as f64 * PI)).as_vec3().to_array();
         });
     }
     progress.finish();
-    Ok(img)
+    Ok((img, shader.rays.into_inner()))
 }
 
 /// Radiosity at every mesh vertex: the area-weighted mean of the elements that share it (0 for
@@ -300,11 +370,16 @@ struct Shader<'a> {
     mesh: &'a Mesh,
     b: &'a [DVec3],
     vertex_b: Option<&'a [DVec3]>,
+    direct: Option<&'a DirectLight>,
+    smooth: bool,
+    seed: u64,
+    rays: AtomicU64,
 }
 
 impl Shader<'_> {
-    /// Radiosity seen along `dir` from `origin` on element `id`: black from behind.
-    fn radiosity(&self, origin: DVec3, dir: DVec3, id: u32) -> DVec3 {
+    /// Radiosity seen along `dir` from `origin` on element `id`: black from behind. `key`
+    /// identifies the sample (seeds the light samples of the direct pass).
+    fn radiosity(&self, origin: DVec3, dir: DVec3, id: u32, key: u64) -> DVec3 {
         let e = id as usize;
         if e >= self.mesh.len() {
             return DVec3::ZERO;
@@ -314,16 +389,22 @@ impl Shader<'_> {
         if cos >= 0.0 {
             return DVec3::ZERO;
         }
+        let hit_point = || {
+            let idx = self.mesh.elements[e];
+            let p0 = self.mesh.positions[idx[0] as usize];
+            // The hit point, in f64 on the element's plane.
+            let t = n.dot(p0 - origin) / cos;
+            origin + t * dir
+        };
+        if let Some(dl) = self.direct {
+            let key = crate::sampling::mix64(self.seed ^ crate::sampling::mix64(key));
+            let (b, rays) = dl.radiosity(self.mesh, e, hit_point(), self.smooth, key);
+            self.rays.fetch_add(rays, Ordering::Relaxed);
+            return b;
+        }
         match self.vertex_b {
             None => self.b[e],
-            Some(vb) => {
-                let idx = self.mesh.elements[e];
-                let p0 = self.mesh.positions[idx[0] as usize];
-                // The hit point, in f64 on the element's plane.
-                let t = n.dot(p0 - origin) / cos;
-                let p = origin + t * dir;
-                interpolate(self.mesh, vb, e, p)
-            }
+            Some(vb) => interpolate(self.mesh, vb, e, hit_point()),
         }
     }
 }

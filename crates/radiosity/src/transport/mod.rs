@@ -230,6 +230,51 @@ impl Transport for OnDemand<'_> {
     }
 }
 
+/// Another operator with row `i` scaled by `scale[i]`: `f'_ij = s_i f_ij` (what
+/// [`crate::exposure`] needs on demand: `s_i = A_i / a_i`).
+pub struct RowScaled<'a> {
+    inner: &'a dyn Transport,
+    scale: &'a [f64],
+}
+
+impl<'a> RowScaled<'a> {
+    /// Wraps `inner`; `scale` must have one factor per element.
+    pub fn new(inner: &'a dyn Transport, scale: &'a [f64]) -> Result<Self> {
+        if scale.len() != inner.len() {
+            return Err(Error::InvalidArgument(format!(
+                "{} row scales for {} elements",
+                scale.len(),
+                inner.len()
+            )));
+        }
+        Ok(RowScaled { inner, scale })
+    }
+}
+
+impl Transport for RowScaled<'_> {
+    fn len(&self) -> usize {
+        self.inner.len()
+    }
+
+    fn apply(&self, b: &[DVec3], out: &mut [DVec3]) {
+        self.inner.apply(b, out);
+        out.iter_mut().zip(self.scale).for_each(|(o, &s)| *o *= s);
+    }
+
+    fn row(&self, i: usize, out: &mut [f32]) {
+        self.inner.row(i, out);
+        let s = self.scale[i] as f32;
+        out.iter_mut().for_each(|f| *f *= s);
+    }
+
+    fn column(&self, j: usize, out: &mut [f32]) {
+        self.inner.column(j, out);
+        out.iter_mut()
+            .zip(self.scale)
+            .for_each(|(f, &s)| *f = (*f as f64 * s) as f32);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::synthetic::{Enclosure, RandomReciprocal};
