@@ -381,6 +381,7 @@ pub fn solve_cmd(a: SolveCmdArgs) -> Result<()> {
                 serde_json::json!({
                     "object": mesh.objects[mesh.object(id).index()].name,
                     "area": mesh.area[e],
+                    "exposed_area": run.solved.areas[e],
                     "centroid": mesh.centroid[e].to_array(),
                     "radiosity": run.solved.solution.b[e].to_array(),
                 })

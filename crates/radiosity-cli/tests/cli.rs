@@ -136,3 +136,56 @@ fn render_solve_and_export_write_their_files() {
     assert!(o.status.success());
     assert!(std::fs::read(&ply).unwrap().starts_with(b"ply\n"));
 }
+
+/// `--direct pixel` (the default) casts shadow rays toward the light per pixel sample; `--direct
+/// mesh` casts none. The direct light varies fastest, so the per-pixel image converges with far
+/// fewer elements: on the back wall above the blocks, 600 elements per pixel agree with 2,500
+/// within 2%, and better than the 600-element mesh image does (which Gouraud-interpolates the
+/// peak of the direct light, low by ~8% there).
+#[test]
+fn direct_light_per_pixel_or_from_the_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut band = |mode: &str, elements: &str| {
+        let img = dir.path().join(format!("{mode}{elements}.pfm"));
+        let stats = dir.path().join(format!("{mode}{elements}.json"));
+        let o = radiosity(&[
+            "render",
+            "--elements",
+            elements,
+            "--width",
+            "64",
+            "--height",
+            "64",
+            "--direct",
+            mode,
+            "--quiet",
+            "-o",
+            img.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+        let rays = s["light_shadow_rays"].as_u64().unwrap();
+        assert_eq!(rays > 0, mode == "pixel", "{mode}: {rays} shadow rays");
+        let im = radiosity::io::Image::read(&img).unwrap();
+        let mut m = 0.0;
+        for y in 18..28 {
+            for x in 24..40 {
+                m += im.data[y * 64 + x][1] as f64 / (10.0 * 16.0);
+            }
+        }
+        m
+    };
+    let fine = band("pixel", "2500");
+    let pixel = band("pixel", "600");
+    let mesh = band("mesh", "600");
+    let (ep, em) = ((pixel - fine).abs() / fine, (mesh - fine).abs() / fine);
+    assert!(ep < 0.02, "per pixel: 600 elements {pixel} vs 2,500 {fine}");
+    assert!(
+        ep < em,
+        "per pixel {pixel} should beat the mesh {mesh} (fine {fine})"
+    );
+    let o = radiosity(&["render", "--direct", "sky", "-o", "x.png"]);
+    assert!(!o.status.success());
+}

@@ -141,6 +141,19 @@ impl DirectLight {
     /// penumbra), a fresh, independent set of `PENUMBRA x` as many replaces them, so shadow
     /// edges get many rays and fully lit or fully hidden points cost `m^2`.
     pub fn direct_irradiance(&self, x: DVec3, n: DVec3, surface: u32, key: u64) -> (DVec3, u64) {
+        self.direct_irradiance_with(x, n, surface, key, true)
+    }
+
+    /// [`Self::direct_irradiance`], with the penumbra refinement on or off (off where a pixel
+    /// takes so many samples that their mean is smooth anyway).
+    pub fn direct_irradiance_with(
+        &self,
+        x: DVec3,
+        n: DVec3,
+        surface: u32,
+        key: u64,
+        refine: bool,
+    ) -> (DVec3, u64) {
         let mut h = DVec3::ZERO;
         let mut rays = 0u64;
         let mut pts = Vec::with_capacity(self.samples() * PENUMBRA);
@@ -178,7 +191,7 @@ impl DirectLight {
                     }
                 }
                 let mixed = blocked > 0 && seen > 0.0;
-                if mixed && side == self.per_side {
+                if mixed && refine && side == self.per_side {
                     side = self.per_side * PENUMBRA_SIDE;
                     continue;
                 }
@@ -190,7 +203,8 @@ impl DirectLight {
     }
 
     /// Radiosity at point `x` of element `e` seen from the front: emission plus reflected
-    /// direct and indirect light. `smooth` interpolates the indirect part from the vertices.
+    /// direct and indirect light. `smooth` interpolates the indirect part from the vertices;
+    /// `refine` turns the penumbra refinement on.
     pub(crate) fn radiosity(
         &self,
         mesh: &Mesh,
@@ -198,12 +212,14 @@ impl DirectLight {
         x: DVec3,
         smooth: bool,
         key: u64,
+        refine: bool,
     ) -> (DVec3, u64) {
         let rho = self.rho[e];
         if rho.max_element() <= 0.0 {
             return (self.emission[e], 0);
         }
-        let (hd, rays) = self.direct_irradiance(x, mesh.normal[e], mesh.surface[e].0, key);
+        let (hd, rays) =
+            self.direct_irradiance_with(x, mesh.normal[e], mesh.surface[e].0, key, refine);
         let hi = if smooth {
             super::interpolate(mesh, &self.indirect_vertex, e, x)
         } else {
@@ -337,12 +353,12 @@ mod tests {
         let floor = (0..mesh.len()).find(|&e| mesh.surface[e].0 == 0).unwrap();
         let light = (0..mesh.len()).find(|&e| mesh.surface[e].0 == 1).unwrap();
         let x = DVec3::new(0.2, 0.1, 0.0);
-        let (b, _) = dl.radiosity(&mesh, floor, x, true, 3);
+        let (b, _) = dl.radiosity(&mesh, floor, x, true, 3, true);
         let (hd, _) = dl.direct_irradiance(x, DVec3::Z, 0, 3);
         let want = 0.5 * (hd + DVec3::new(0.1, 0.2, 0.3));
         assert!((b - want).abs().max_element() < 1e-12);
         // The light reflects nothing (rho = 0): it shows its emission only.
-        let (b, rays) = dl.radiosity(&mesh, light, DVec3::new(0.0, 0.0, 2.0), true, 3);
+        let (b, rays) = dl.radiosity(&mesh, light, DVec3::new(0.0, 0.0, 2.0), true, 3, true);
         assert_eq!(b, DVec3::new(1.0, 2.0, 3.0) * PI);
         assert_eq!(rays, 0);
     }

@@ -115,6 +115,10 @@ impl RenderParams {
 /// `edge_spp` samples.
 const LIGHT_BORDER_FACTOR: usize = 16;
 
+/// Pixels with fewer samples than this refine the direct light in penumbrae (with more, the
+/// pixel mean is smooth already).
+const REFINE_BELOW_SPP: usize = 16;
+
 /// Rays per parallel batch.
 const BATCH_RAYS: usize = 1 << 16;
 
@@ -241,6 +245,7 @@ pub fn render_with(
                                 dirs[s],
                                 hit.id,
                                 (row0 * w * spp + s) as u64,
+                                spp < REFINE_BELOW_SPP,
                             );
                             mesh.surface[hit.id as usize].0
                         }
@@ -304,7 +309,7 @@ pub fn render_with(
                     match vis.closest_hit(&ray, NO_ID) {
                         Some(hit) => {
                             let key = ((pix * (1 << 20) + first + s) as u64) | (1 << 63);
-                            sum += shader.radiosity(cam.origin, d, hit.id, key);
+                            sum += shader.radiosity(cam.origin, d, hit.id, key, false);
                             if emissive[hit.id as usize] {
                                 lit = true;
                             } else {
@@ -379,7 +384,7 @@ struct Shader<'a> {
 impl Shader<'_> {
     /// Radiosity seen along `dir` from `origin` on element `id`: black from behind. `key`
     /// identifies the sample (seeds the light samples of the direct pass).
-    fn radiosity(&self, origin: DVec3, dir: DVec3, id: u32, key: u64) -> DVec3 {
+    fn radiosity(&self, origin: DVec3, dir: DVec3, id: u32, key: u64, refine: bool) -> DVec3 {
         let e = id as usize;
         if e >= self.mesh.len() {
             return DVec3::ZERO;
@@ -398,7 +403,7 @@ impl Shader<'_> {
         };
         if let Some(dl) = self.direct {
             let key = crate::sampling::mix64(self.seed ^ crate::sampling::mix64(key));
-            let (b, rays) = dl.radiosity(self.mesh, e, hit_point(), self.smooth, key);
+            let (b, rays) = dl.radiosity(self.mesh, e, hit_point(), self.smooth, key, refine);
             self.rays.fetch_add(rays, Ordering::Relaxed);
             return b;
         }
