@@ -145,7 +145,7 @@ fn render_solve_and_export_write_their_files() {
 #[test]
 fn direct_light_per_pixel_or_from_the_mesh() {
     let dir = tempfile::tempdir().unwrap();
-    let mut band = |mode: &str, elements: &str| {
+    let band = |mode: &str, elements: &str| {
         let img = dir.path().join(format!("{mode}{elements}.pfm"));
         let stats = dir.path().join(format!("{mode}{elements}.json"));
         let o = radiosity(&[
