@@ -25,7 +25,9 @@
 //!   one shadow ray through a BVH over the unmeshed surfaces, ignoring the two surfaces
 //!   involved, which are planar and cannot occlude themselves). Exact where `k` is fully visible
 //!   or fully hidden; a consistent ratio estimate in penumbrae. Adaptive: when the first `m^2`
-//!   rays disagree, an independent set of `16 m^2` replaces them (penumbrae get the rays).
+//!   rays disagree, an independent, larger set replaces them, sized so that a pixel spends
+//!   about 64 rays per emitter in a penumbra (64 per sample at 1 spp, 16 at 4 spp, none extra
+//!   from 16 spp on); penumbrae get the rays.
 //! - `H_indirect`: per element, the irradiance the solution carries minus its direct part,
 //!   `H_ind_i = (B_i - E_i) / rho_i - sum_{j emitting} F_ij E_j`
 //!   ([`crate::pipeline::indirect_irradiance`]), reconstructed at `x` like the radiosity is
@@ -34,8 +36,8 @@
 //! Only the *emitted* part `E_k` of an emitter is direct; light the emitter reflects is in the
 //! indirect term, as it is in the element solution.
 //!
-//! Cost: per pixel sample, one point-to-polygon factor and `m^2` shadow rays (`17 m^2` in a
-//! penumbra) per emitting surface (not per emitter element): linear in the number of emitting surfaces, meant for
+//! Cost: per pixel sample, one point-to-polygon factor and `m^2` shadow rays (plus the
+//! refinement in a penumbra) per emitting surface (not per emitter element): linear in the number of emitting surfaces, meant for
 //! scenes with a few area lights. Memory: the vertex values of `H_indirect`.
 
 use crate::error::{Error, Result};
@@ -46,9 +48,26 @@ use crate::sampling::{self, Rng};
 use crate::visibility::{Ray, Visibility};
 use glam::DVec3;
 
-/// Side factor of the penumbra refinement: `PENUMBRA_SIDE^2` times the rays.
-const PENUMBRA_SIDE: usize = 4;
-const PENUMBRA: usize = PENUMBRA_SIDE * PENUMBRA_SIDE;
+/// Points per side of the penumbra refinement of [`DirectLight::direct_irradiance`].
+const PENUMBRA_SIDE: usize = 8;
+
+/// Shadow rays per pixel (and emitter) that penumbra refinement aims at: a pixel of `spp`
+/// samples refines each to about `PENUMBRA_RAYS_PER_PIXEL / spp` rays ([`refine_side`]).
+pub const PENUMBRA_RAYS_PER_PIXEL: usize = 64;
+
+/// Points per side of the penumbra refinement for a pixel of `spp` samples: about
+/// `PENUMBRA_RAYS_PER_PIXEL / spp` rays per sample; 0 (no refinement) when the pixel's first
+/// rays already reach that many.
+pub fn refine_side(spp: usize, per_side: usize) -> usize {
+    let want = (PENUMBRA_RAYS_PER_PIXEL as f64 / spp.max(1) as f64)
+        .sqrt()
+        .ceil() as usize;
+    if want > per_side {
+        want
+    } else {
+        0
+    }
+}
 
 /// One emitting surface.
 #[derive(Clone, Debug)]
@@ -129,6 +148,11 @@ impl DirectLight {
         self.emitters.len()
     }
 
+    /// Shadow-ray points per emitter side per pixel sample.
+    pub fn per_side(&self) -> usize {
+        self.per_side
+    }
+
     /// Shadow rays per emitter per pixel sample.
     pub fn samples(&self) -> usize {
         self.per_side * self.per_side
@@ -141,22 +165,22 @@ impl DirectLight {
     /// penumbra), a fresh, independent set of `PENUMBRA x` as many replaces them, so shadow
     /// edges get many rays and fully lit or fully hidden points cost `m^2`.
     pub fn direct_irradiance(&self, x: DVec3, n: DVec3, surface: u32, key: u64) -> (DVec3, u64) {
-        self.direct_irradiance_with(x, n, surface, key, true)
+        self.direct_irradiance_with(x, n, surface, key, PENUMBRA_SIDE)
     }
 
-    /// [`Self::direct_irradiance`], with the penumbra refinement on or off (off where a pixel
-    /// takes so many samples that their mean is smooth anyway).
+    /// [`Self::direct_irradiance`], refining penumbrae to `refine x refine` points (0: no
+    /// refinement, where a pixel takes so many samples that their mean is smooth anyway).
     pub fn direct_irradiance_with(
         &self,
         x: DVec3,
         n: DVec3,
         surface: u32,
         key: u64,
-        refine: bool,
+        refine: usize,
     ) -> (DVec3, u64) {
         let mut h = DVec3::ZERO;
         let mut rays = 0u64;
-        let mut pts = Vec::with_capacity(self.samples() * PENUMBRA);
+        let mut pts = Vec::with_capacity(self.samples().max(refine * refine));
         for (k, em) in self.emitters.iter().enumerate() {
             if em.surface == surface {
                 continue;
@@ -191,8 +215,8 @@ impl DirectLight {
                     }
                 }
                 let mixed = blocked > 0 && seen > 0.0;
-                if mixed && refine && side == self.per_side {
-                    side = self.per_side * PENUMBRA_SIDE;
+                if mixed && refine > self.per_side && side == self.per_side {
+                    side = refine;
                     continue;
                 }
                 break if total > 0.0 { seen / total } else { 0.0 };
@@ -204,7 +228,7 @@ impl DirectLight {
 
     /// Radiosity at point `x` of element `e` seen from the front: emission plus reflected
     /// direct and indirect light. `smooth` interpolates the indirect part from the vertices;
-    /// `refine` turns the penumbra refinement on.
+    /// `refine` is the penumbra refinement's points per side (0: none).
     pub(crate) fn radiosity(
         &self,
         mesh: &Mesh,
@@ -212,7 +236,7 @@ impl DirectLight {
         x: DVec3,
         smooth: bool,
         key: u64,
-        refine: bool,
+        refine: usize,
     ) -> (DVec3, u64) {
         let rho = self.rho[e];
         if rho.max_element() <= 0.0 {
@@ -353,12 +377,19 @@ mod tests {
         let floor = (0..mesh.len()).find(|&e| mesh.surface[e].0 == 0).unwrap();
         let light = (0..mesh.len()).find(|&e| mesh.surface[e].0 == 1).unwrap();
         let x = DVec3::new(0.2, 0.1, 0.0);
-        let (b, _) = dl.radiosity(&mesh, floor, x, true, 3, true);
+        let (b, _) = dl.radiosity(&mesh, floor, x, true, 3, PENUMBRA_SIDE);
         let (hd, _) = dl.direct_irradiance(x, DVec3::Z, 0, 3);
         let want = 0.5 * (hd + DVec3::new(0.1, 0.2, 0.3));
         assert!((b - want).abs().max_element() < 1e-12);
         // The light reflects nothing (rho = 0): it shows its emission only.
-        let (b, rays) = dl.radiosity(&mesh, light, DVec3::new(0.0, 0.0, 2.0), true, 3, true);
+        let (b, rays) = dl.radiosity(
+            &mesh,
+            light,
+            DVec3::new(0.0, 0.0, 2.0),
+            true,
+            3,
+            PENUMBRA_SIDE,
+        );
         assert_eq!(b, DVec3::new(1.0, 2.0, 3.0) * PI);
         assert_eq!(rays, 0);
     }

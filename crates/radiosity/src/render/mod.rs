@@ -115,10 +115,6 @@ impl RenderParams {
 /// `edge_spp` samples.
 const LIGHT_BORDER_FACTOR: usize = 16;
 
-/// Pixels with fewer samples than this refine the direct light in penumbrae (with more, the
-/// pixel mean is smooth already).
-const REFINE_BELOW_SPP: usize = 16;
-
 /// Rays per parallel batch.
 const BATCH_RAYS: usize = 1 << 16;
 
@@ -163,6 +159,8 @@ pub fn render_with(
         Shading::Smooth => Some(vertex_radiosity(mesh, b)?),
         Shading::Flat => None,
     };
+    // Penumbra refinement of the first pass (edge passes take enough samples without it).
+    let refine = direct.map_or(0, |d| direct::refine_side(spp, d.per_side()));
     let shader = Shader {
         mesh,
         b,
@@ -245,7 +243,7 @@ pub fn render_with(
                                 dirs[s],
                                 hit.id,
                                 (row0 * w * spp + s) as u64,
-                                spp < REFINE_BELOW_SPP,
+                                refine,
                             );
                             mesh.surface[hit.id as usize].0
                         }
@@ -309,7 +307,7 @@ pub fn render_with(
                     match vis.closest_hit(&ray, NO_ID) {
                         Some(hit) => {
                             let key = ((pix * (1 << 20) + first + s) as u64) | (1 << 63);
-                            sum += shader.radiosity(cam.origin, d, hit.id, key, false);
+                            sum += shader.radiosity(cam.origin, d, hit.id, key, 0);
                             if emissive[hit.id as usize] {
                                 lit = true;
                             } else {
@@ -384,7 +382,7 @@ struct Shader<'a> {
 impl Shader<'_> {
     /// Radiosity seen along `dir` from `origin` on element `id`: black from behind. `key`
     /// identifies the sample (seeds the light samples of the direct pass).
-    fn radiosity(&self, origin: DVec3, dir: DVec3, id: u32, key: u64, refine: bool) -> DVec3 {
+    fn radiosity(&self, origin: DVec3, dir: DVec3, id: u32, key: u64, refine: usize) -> DVec3 {
         let e = id as usize;
         if e >= self.mesh.len() {
             return DVec3::ZERO;
