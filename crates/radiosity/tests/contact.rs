@@ -62,41 +62,75 @@ fn exposed_areas_remove_the_contact_leak_of_coarse_meshes() {
     );
 }
 
-/// The per-pixel direct pass and the element solution describe the same light: averaged over a
-/// wall that no shadow crosses, the rendered radiance with direct light per pixel equals the
-/// element solution's (the direct part is exact there, the indirect part is the solution's).
+/// The per-pixel direct pass and the element solution describe the same light: on every back
+/// wall element that no shadow crosses, the area mean of the per-point direct irradiance (6 x 6
+/// midpoints) plus the element's indirect irradiance gives back the element's radiosity.
 #[test]
-fn per_pixel_direct_light_agrees_with_the_solution_on_average() {
+fn per_pixel_direct_light_agrees_with_the_solution_per_element() {
     let mut o = SolveOptions::for_quality(pipeline::Quality::Preview);
     o.mesh = MeshParams::Elements(1500);
+    o.indirect = true;
+    let s = pipeline::solve_scene(&cornell_box(), &o, &NoProgress).unwrap();
+    let m = &s.mesh;
+    let ind = s.indirect.as_ref().unwrap();
+    let dl = DirectLight::new(m, ind, 16).unwrap();
+    let (rho, e) = (m.rho(), m.emission());
+    let mut checked = 0;
+    for el in 0..m.len() {
+        let id = radiosity::ElementId::from(el);
+        // Upper back wall: above both blocks, so the light is fully visible.
+        if m.objects[m.object(id).index()].name != "back_wall" || m.centroid[el].y < 360.0 {
+            continue;
+        }
+        let poly = m.polygon(id);
+        let k = 6;
+        let mut hd = DVec3::ZERO;
+        for a in 0..k {
+            for b in 0..k {
+                let (u, v) = ((a as f64 + 0.5) / k as f64, (b as f64 + 0.5) / k as f64);
+                let p = radiosity::sampling::point_on_polygon(poly.vertices(), u, v);
+                let (h, _) = dl.direct_irradiance(p, m.normal[el], m.surface[el].0, 0);
+                hd += h / (k * k) as f64;
+            }
+        }
+        let b = e[el] + rho[el] * (hd + ind[el]);
+        let want = s.solution.b[el];
+        let rel = ((b - want) / want).abs().max_element();
+        assert!(
+            rel < 1e-3,
+            "element {el} at {}: {b} vs {want}",
+            m.centroid[el]
+        );
+        checked += 1;
+    }
+    assert!(checked >= 20, "{checked} elements checked");
+}
+
+/// The renderer with direct light per pixel casts shadow rays and reports them.
+#[test]
+fn per_pixel_render_counts_its_shadow_rays() {
+    let mut o = SolveOptions::for_quality(pipeline::Quality::Preview);
+    o.mesh = MeshParams::Elements(300);
     o.indirect = true;
     let s = pipeline::solve_scene(&cornell_box(), &o, &NoProgress).unwrap();
     let vis = pipeline::element_visibility(&s.mesh);
     let dl = DirectLight::new(&s.mesh, s.indirect.as_ref().unwrap(), 4).unwrap();
     let params = RenderParams {
-        width: 96,
-        height: 96,
-        spp: 4,
+        width: 32,
+        height: 32,
+        spp: 1,
         edge_spp: 0,
         ..RenderParams::default()
     };
-    let b = &s.solution.b;
-    let plain = render::render(&s.mesh, &vis, b, &params, &NoProgress).unwrap();
-    let (direct, rays) =
-        render::render_with(&s.mesh, &vis, b, Some(&dl), &params, &NoProgress).unwrap();
-    assert!(rays > 0);
-    // The back wall's centre band (image rows 20..40, columns 30..66 of 96), well above the
-    // blocks and below the ceiling: lit by the light with no shadow.
-    let mean = |img: &radiosity::io::Image| {
-        let mut m = DVec3::ZERO;
-        for y in 20..40 {
-            for x in 30..66 {
-                m += DVec3::from(img.data[y * 96 + x].map(|v| v as f64));
-            }
-        }
-        m / (20.0 * 36.0)
-    };
-    let (p, d) = (mean(&plain), mean(&direct));
-    let rel = ((d - p) / p).abs().max_element();
-    assert!(rel < 0.01, "direct per pixel {d} vs solution {p}");
+    let (_, rays) = render::render_with(
+        &s.mesh,
+        &vis,
+        &s.solution.b,
+        Some(&dl),
+        &params,
+        &NoProgress,
+    )
+    .unwrap();
+    // At least 4 rays for each of the pixels that see a lit, reflecting surface.
+    assert!(rays >= 4 * 32 * 16, "{rays}");
 }

@@ -88,7 +88,7 @@ pub struct DirectLight {
     occluders: Visibility,
     /// Per element: indirect irradiance.
     indirect: Vec<DVec3>,
-    /// Per mesh vertex: area-weighted indirect irradiance (for smooth shading).
+    /// Per mesh vertex: indirect irradiance (for smooth shading; border vertices extrapolated).
     indirect_vertex: Vec<DVec3>,
     /// Per element: reflectance and emitted radiosity.
     rho: Vec<DVec3>,
@@ -136,7 +136,7 @@ impl DirectLight {
             emitters,
             occluders: Visibility::build(&tris, &ids),
             indirect: indirect.to_vec(),
-            indirect_vertex: super::vertex_radiosity(mesh, indirect)?,
+            indirect_vertex: super::vertex_values_extrapolated(mesh, indirect)?,
             rho: mesh.rho(),
             emission: mesh.emission(),
             per_side: ((samples as f64).sqrt().floor() as usize).max(1),
