@@ -474,7 +474,7 @@ fn solve3_first(m: [[f64; 3]; 3], r: [DVec3; 3]) -> Option<DVec3> {
     };
     let d = det3(m);
     let scale = m[0][0] * m[1][1] * m[2][2];
-    if !(d.abs() > 1e-9 * scale.abs()) {
+    if d.is_nan() || d.abs() <= 1e-9 * scale.abs() {
         return None;
     }
     let col = |k: usize| {
