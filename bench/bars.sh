@@ -37,3 +37,4 @@ if [ -f bench/out/mitsuba/cornell_128.npy ]; then
   python3 bench/mitsuba/compare.py --scene "$SCENE" --quality default
   python3 bench/mitsuba/radiosity_time_to_error.py "$SCENE" --mitsuba
 fi
+RAYON_NUM_THREADS=2 bash bench/rays/run.sh 1000000
