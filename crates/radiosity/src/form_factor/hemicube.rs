@@ -513,15 +513,12 @@ impl Hemicube {
         stats.elements_tested += 1;
         let len = el.len as usize;
         let mut loc = [DVec3::ZERO; 4];
-        let mut and_out = u16::MAX;
-        let mut or_out = 0u16;
         let mut zmax = f64::NEG_INFINITY;
+        let mut inside = (1u8 << FACES) - 1;
         for k in 0..len {
             let d = el.v[k] - fr.c;
             let p = DVec3::new(fr.u.dot(d), fr.v.dot(d), fr.n.dot(d));
-            let code = outcode(p.x, p.y, p.z);
-            and_out &= code;
-            or_out |= code;
+            inside &= inside_faces(p);
             zmax = zmax.max(p.z);
             loc[k] = p;
         }
@@ -537,6 +534,27 @@ impl Hemicube {
             fr.v.dot(el.normal),
             fr.n.dot(el.normal),
         );
+        // Fast path (most elements): every vertex lies in the closed frustum of one face, so
+        // the element needs no clipping and touches no other face (on any other face it could
+        // only reach the shared border line, which holds no pixel centre).
+        let one = inside & mask;
+        if one != 0 {
+            let f = one.trailing_zeros() as usize;
+            stats.polygons_rasterised += 1;
+            let mut poly = [DVec3::ZERO; 4];
+            for k in 0..len {
+                poly[k] = to_face(f, loc[k]);
+            }
+            stats.pixels_tested += self.raster(f, &poly[..len], to_face(f, nl), h, key_id, buf);
+            return;
+        }
+        let mut and_out = u16::MAX;
+        let mut or_out = 0u16;
+        for p in &loc[..len] {
+            let code = outcode(p.x, p.y, p.z);
+            and_out &= code;
+            or_out |= code;
+        }
         let mut any = false;
         for f in 0..FACES {
             if mask & (1 << f) == 0 || and_out & FACE_PLANES[f] != 0 {
@@ -563,7 +581,9 @@ impl Hemicube {
         }
     }
 
-    /// Rasterises a clipped polygon (face coordinates) into face `f` of the buffer.
+    /// Rasterises a clipped polygon (face coordinates) into face `f` of the buffer: projects
+    /// it, snaps the vertices to 1/2^16 pixel and runs integer edge functions over its
+    /// bounding box. Returns the number of pixels depth-tested.
     fn raster(
         &self,
         f: usize,
@@ -580,56 +600,215 @@ impl Hemicube {
         } else {
             (res / 2, 0.0, res * res + (f - 1) * res * (res / 2))
         };
-        let mut sp = [(0.0f64, 0.0f64); 12];
-        let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
+        // Snapped pixel coordinates (pixel (c, r) covers [c, c+1) x [r, r+1)), clamped a
+        // little outside the face so that rounding in the clipper cannot overflow anything.
+        let (xhi, yhi) = (res as f64 + 1.0, rows as f64 + 1.0);
+        let m = poly.len();
+        let mut px = [0i64; 12];
+        let mut py = [0i64; 12];
+        let (mut xmin, mut xmax, mut ymin, mut ymax) = (i64::MAX, i64::MIN, i64::MAX, i64::MIN);
         for (k, p) in poly.iter().enumerate() {
             let d = p.z.max(f64::MIN_POSITIVE);
-            let x = (p.x / d + 1.0) * half;
-            let y = p.y / d * half + oy;
-            sp[k] = (x, y);
-            ymin = ymin.min(y);
-            ymax = ymax.max(y);
+            let inv = 1.0 / d;
+            let x = ((p.x * inv + 1.0) * half).clamp(-1.0, xhi);
+            let y = (p.y * inv * half + oy).clamp(-1.0, yhi);
+            let (xi, yi) = ((x * SUB_F) as i64, (y * SUB_F) as i64);
+            px[k] = xi;
+            py[k] = yi;
+            xmin = xmin.min(xi);
+            xmax = xmax.max(xi);
+            ymin = ymin.min(yi);
+            ymax = ymax.max(yi);
         }
-        let m = poly.len();
-        let r0 = ((ymin - 0.5).ceil().max(0.0)) as usize;
-        let r1 = ((ymax - 0.5).ceil().min(rows as f64)).max(0.0) as usize;
-        let inv_h = 1.0 / h;
-        let step = 1.0 / half;
-        let mut tested = 0u64;
-        for r in r0..r1 {
-            let yc = r as f64 + 0.5;
-            let (mut xl, mut xr) = (f64::INFINITY, f64::NEG_INFINITY);
-            for k in 0..m {
-                let (mut a, mut b) = (sp[k], sp[(k + 1) % m]);
-                if a.1 > b.1 {
-                    std::mem::swap(&mut a, &mut b);
-                }
-                if a.1 <= yc && yc < b.1 {
-                    let x = a.0 + (yc - a.1) * (b.0 - a.0) / (b.1 - a.1);
-                    xl = xl.min(x);
-                    xr = xr.max(x);
-                }
+        // Pixel centres (c + 1/2) inside the box.
+        let c0 = ceil_div(xmin - SUB / 2, SUB).max(0);
+        let c1 = (floor_div(xmax - SUB / 2, SUB) + 1).min(res as i64);
+        let r0 = ceil_div(ymin - SUB / 2, SUB).max(0);
+        let r1 = (floor_div(ymax - SUB / 2, SUB) + 1).min(rows as i64);
+        if c0 >= c1 || r0 >= r1 {
+            return 0;
+        }
+        // Orientation: twice the signed area (exact); counter-clockwise (x right, y down as
+        // rows go) from here on, so the interior is where every edge function is positive.
+        let mut area2 = 0i64;
+        for k in 0..m {
+            let j = if k + 1 == m { 0 } else { k + 1 };
+            area2 += px[k] * py[j] - px[j] * py[k];
+        }
+        if area2 == 0 {
+            return 0;
+        }
+        if area2 < 0 {
+            px[..m].reverse();
+            py[..m].reverse();
+        }
+        // Snapping (and the clipper's intersections) can leave a nearly straight corner bent
+        // the wrong way, or two vertices on one point; the half-plane of such a tiny edge
+        // would cut a wedge out of the polygon. Drop those vertices until it is convex (this
+        // only moves the border by the rounding).
+        let m = convexify(&mut px, &mut py, m);
+        if m < 3 {
+            return 0;
+        }
+        let mut edges = [Edge::ALWAYS; 12];
+        let (cx0, cy0) = (c0 * SUB + SUB / 2, r0 * SUB + SUB / 2);
+        for k in 0..m {
+            let j = if k + 1 == m { 0 } else { k + 1 };
+            let (dx, dy) = (px[j] - px[k], py[j] - py[k]);
+            // Half-open rule: a centre exactly on an edge belongs to the polygon when the
+            // interior lies to its right (+x, a left edge) or, for a horizontal edge, below
+            // it (+y, the top edge): what a scanline walk with `y0 <= yc < y1` and
+            // `xl <= xc < xr` gives, so neighbours that share an edge never both win a pixel.
+            let inclusive = dy < 0 || (dy == 0 && dx > 0);
+            let w = dx * (cy0 - py[k]) - dy * (cx0 - px[k]) - if inclusive { 0 } else { 1 };
+            edges[k] = Edge {
+                w,
+                step_x: -dy * SUB,
+                step_y: dx * SUB,
+            };
+        }
+        let ne = m;
+        let span = RasterSpan {
+            c0: c0 as usize,
+            c1: c1 as usize,
+            r0: r0 as usize,
+            r1: r1 as usize,
+            res,
+            base,
+            oy,
+            step: 1.0 / half,
+            nf,
+            inv_h: 1.0 / h,
+            key,
+        };
+        if ne <= 4 {
+            let e4 = [edges[0], edges[1], edges[2], edges[3]];
+            fill(&e4, &span, buf)
+        } else {
+            fill(&edges, &span, buf)
+        }
+    }
+}
+
+/// Subpixel resolution of the snapped vertices: 2^16 steps per pixel. With `res <= 4096`
+/// coordinates stay below 2^29 and edge functions below 2^60.
+const SUB: i64 = 1 << 16;
+const SUB_F: f64 = SUB as f64;
+
+#[inline]
+fn floor_div(a: i64, b: i64) -> i64 {
+    a.div_euclid(b)
+}
+
+#[inline]
+fn ceil_div(a: i64, b: i64) -> i64 {
+    -(-a).div_euclid(b)
+}
+
+/// Removes the vertices of a counter-clockwise polygon (snapped coordinates) where it does not
+/// turn left (collinear, repeated or reflex corners) until none is left; returns the count.
+fn convexify(px: &mut [i64; 12], py: &mut [i64; 12], mut m: usize) -> usize {
+    let mut k = 0usize;
+    let mut clean = 0usize; // corners checked in a row without a removal
+    while m >= 3 && clean < m {
+        let a = if k == 0 { m - 1 } else { k - 1 };
+        let b = if k + 1 == m { 0 } else { k + 1 };
+        let cross = (px[k] - px[a]) * (py[b] - py[k]) - (py[k] - py[a]) * (px[b] - px[k]);
+        if cross > 0 {
+            clean += 1;
+            k = b;
+        } else {
+            px.copy_within(k + 1..m, k);
+            py.copy_within(k + 1..m, k);
+            m -= 1;
+            clean = 0;
+            if k >= m {
+                k = 0;
             }
-            if xl >= xr {
-                continue;
+        }
+    }
+    m
+}
+
+/// Faces whose closed frustum holds the point (local x, y, z): the same tests as [`outcode`]
+/// (`a - b >= 0` is `a >= b` in IEEE arithmetic), without branches.
+#[inline]
+fn inside_faces(p: DVec3) -> u8 {
+    let (ax, ay) = (p.x.abs(), p.y.abs());
+    let up = p.z >= 0.0;
+    ((p.z >= ax) & (p.z >= ay)) as u8
+        | (((p.x >= ay) & (p.x >= p.z) & up) as u8) << 1
+        | (((-p.x >= ay) & (-p.x >= p.z) & up) as u8) << 2
+        | (((p.y >= ax) & (p.y >= p.z) & up) as u8) << 3
+        | (((-p.y >= ax) & (-p.y >= p.z) & up) as u8) << 4
+}
+
+/// One edge function over the pixel centres: `w` at the first centre of the box (minus 1 for
+/// an exclusive edge, so that `w >= 0` is the test), and its steps per column and row.
+#[derive(Clone, Copy, Debug)]
+struct Edge {
+    w: i64,
+    step_x: i64,
+    step_y: i64,
+}
+
+impl Edge {
+    /// Padding: an edge every pixel is inside of.
+    const ALWAYS: Edge = Edge {
+        w: 0,
+        step_x: 0,
+        step_y: 0,
+    };
+}
+
+/// The box of pixel centres and the depth plane of one polygon.
+struct RasterSpan {
+    c0: usize,
+    c1: usize,
+    r0: usize,
+    r1: usize,
+    res: usize,
+    base: usize,
+    oy: f64,
+    step: f64,
+    nf: DVec3,
+    inv_h: f64,
+    key: u32,
+}
+
+/// Depth-tests every pixel of the box whose centre is inside all `edges`; returns how many.
+#[inline]
+fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
+    let mut wrow = edges.map(|e| e.w);
+    let mut tested = 0u64;
+    for r in s.r0..s.r1 {
+        let t = (r as f64 + 0.5 - s.oy) * s.step;
+        let row = &mut buf[s.base + r * s.res + s.c0..s.base + r * s.res + s.c1];
+        let mut w = wrow;
+        for (c, slot) in (s.c0..).zip(row.iter_mut()) {
+            let mut all = 0i64;
+            for e in &w {
+                all |= *e;
             }
-            let c0 = (xl - 0.5).ceil().max(0.0) as usize;
-            let c1 = ((xr - 0.5).ceil().min(res as f64)).max(0.0) as usize;
-            let t = (yc - oy) * step;
-            let row = base + r * res;
-            for c in c0..c1 {
-                let s = (c as f64 + 0.5) * step - 1.0;
-                let invd = ((nf.x * s + nf.y * t + nf.z) * inv_h) as f32;
-                let k = ((invd.max(f32::MIN_POSITIVE).to_bits() as u64) << 32) | key as u64;
-                let slot = &mut buf[row + c];
+            if all >= 0 {
+                // The exact plane depth at the pixel centre, as 1/d.
+                let sx = (c as f64 + 0.5) * s.step - 1.0;
+                let invd = ((s.nf.x * sx + s.nf.y * t + s.nf.z) * s.inv_h) as f32;
+                let k = ((invd.max(f32::MIN_POSITIVE).to_bits() as u64) << 32) | s.key as u64;
                 if k > *slot {
                     *slot = k;
                 }
+                tested += 1;
             }
-            tested += c1.saturating_sub(c0) as u64;
+            for (e, ed) in w.iter_mut().zip(edges) {
+                *e += ed.step_x;
+            }
         }
-        tested
+        for (e, ed) in wrow.iter_mut().zip(edges) {
+            *e += ed.step_y;
+        }
     }
+    tested
 }
 
 /// The hemicube's frame: centroid and axes.
