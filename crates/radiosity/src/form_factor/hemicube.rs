@@ -173,12 +173,21 @@ impl std::ops::AddAssign for RowStats {
 /// One element as the rasteriser stores it (in tree order).
 #[derive(Clone, Copy, Debug)]
 struct Elem {
-    v: [DVec3; 4],
+    /// Indices into the hemicube's vertex array (the mesh's shared vertices).
+    vi: [u32; 4],
     len: u32,
     id: u32,
     normal: DVec3,
     /// `normal . v[0]`.
     offset: f64,
+}
+
+impl Elem {
+    fn vertices<'a>(&'a self, pos: &'a [DVec3]) -> impl Iterator<Item = DVec3> + 'a {
+        self.vi[..self.len as usize]
+            .iter()
+            .map(move |&k| pos[k as usize])
+    }
 }
 
 /// A tree node: a box (centre, half extent) and either a leaf range or a right child.
@@ -205,6 +214,8 @@ pub struct Hemicube {
     centroid: Vec<DVec3>,
     normal: Vec<DVec3>,
     elems: Vec<Elem>,
+    /// The mesh's vertices (elements index them).
+    positions: Vec<DVec3>,
     nodes: Vec<Node>,
     /// Normalised deltas: top `res^2`, then sides +x, -x, +y, -y, `res^2/2` each.
     delta: Vec<f32>,
@@ -276,9 +287,26 @@ fn to_face(f: usize, p: DVec3) -> DVec3 {
     }
 }
 
-// Pixel buffer of one worker thread, reused from row to row.
+/// Scratch of one worker thread, reused from row to row.
+#[derive(Default)]
+struct Scratch {
+    /// The item buffer: top face, then the four side faces.
+    pixels: Vec<u64>,
+    /// Per mesh vertex, for the current hemicube: [`VertexCode`] bits.
+    code: Vec<u16>,
+    /// Per mesh vertex: its snapped pixel coordinates on the face in bits 8-10 of its code.
+    xy: Vec<[i32; 2]>,
+}
+
+// Bits of a vertex code: 0-4 the faces whose closed frustum holds the vertex (as in
+// `inside_faces`), `UP` when it is above the base plane (z > 0), and in bits 8-10 the face
+// its `xy` was snapped on (`NO_FACE`: none).
+const UP: u16 = 1 << 5;
+const FACE_SHIFT: u16 = 8;
+const NO_FACE: u16 = 7;
+
 thread_local! {
-    static PIXELS: RefCell<Vec<u64>> = const { RefCell::new(Vec::new()) };
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
 }
 
 fn splitmix64(mut z: u64) -> u64 {
@@ -322,8 +350,12 @@ impl Hemicube {
             .map(|e| {
                 let p = mesh.polygon(ElementId::from(e));
                 let normal = mesh.normal[e];
+                let mut vi = mesh.elements[e];
+                if p.len == 3 {
+                    vi[3] = vi[0];
+                }
                 Elem {
-                    v: p.v,
+                    vi,
                     len: p.len as u32,
                     id: e as u32,
                     normal,
@@ -333,7 +365,7 @@ impl Hemicube {
             .collect();
         let mut nodes = Vec::with_capacity(2 * n / LEAF_SIZE + 2);
         if n > 0 {
-            build(&mut elems, 0, n, &mut nodes);
+            build(&mut elems, &mesh.positions, 0, n, &mut nodes);
         }
         let (lo, hi) = mesh.positions.iter().fold(
             (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
@@ -347,6 +379,7 @@ impl Hemicube {
             centroid: mesh.centroid.clone(),
             normal: mesh.normal.clone(),
             elems,
+            positions: mesh.positions.clone(),
             nodes,
             delta,
             raw_sum,
@@ -396,20 +429,30 @@ impl Hemicube {
             n: n_i,
         };
         let res = self.params.res;
-        PIXELS.with(|cell| {
-            let mut buf = cell.borrow_mut();
-            if buf.len() != 3 * res * res {
-                *buf = vec![0u64; 3 * res * res];
+        SCRATCH.with(|cell| {
+            let mut scratch = cell.borrow_mut();
+            let Scratch { pixels, code, xy } = &mut *scratch;
+            if pixels.len() != 3 * res * res {
+                *pixels = vec![0u64; 3 * res * res];
             }
-            let buf = &mut buf[..];
+            self.project_vertices(&frame, code, xy);
+            let mut ctx = Ctx {
+                fr: &frame,
+                skip: ii,
+                buf: &mut pixels[..],
+                code,
+                xy,
+                stats: &mut stats,
+            };
             match self.params.culling {
-                Culling::Bvh => self.walk(&frame, ii, buf, &mut stats),
+                Culling::Bvh => self.walk(&mut ctx),
                 Culling::None => {
                     for e in 0..self.elems.len() {
-                        self.element(&frame, e, ii, (1 << FACES) - 1, buf, &mut stats);
+                        self.element(&mut ctx, e, (1 << FACES) - 1);
                     }
                 }
             }
+            let buf = &mut pixels[..];
             for (p, key) in buf.iter_mut().enumerate() {
                 if *key != 0 {
                     let id = *key as u32;
@@ -423,10 +466,51 @@ impl Hemicube {
         stats
     }
 
-    fn walk(&self, fr: &Frame, skip: usize, buf: &mut [u64], stats: &mut RowStats) {
+    /// Every mesh vertex in the hemicube's frame, once per hemicube: its code and, when some
+    /// face frustum holds it, its snapped coordinates on the first such face.
+    fn project_vertices(&self, fr: &Frame, code: &mut Vec<u16>, xy: &mut Vec<[i32; 2]>) {
+        let nv = self.positions.len();
+        code.resize(nv, 0);
+        xy.resize(nv, [0, 0]);
+        for ((q, c), s) in self.positions.iter().zip(code.iter_mut()).zip(xy.iter_mut()) {
+            let p = local(fr, *q);
+            let inside = inside_faces(p) as u16;
+            let up = if p.z > 0.0 { UP } else { 0 };
+            if inside != 0 {
+                let f = inside.trailing_zeros() as usize;
+                let (x, y) = self.snap(f, to_face(f, p));
+                *s = [x as i32, y as i32];
+                *c = inside | up | (f as u16) << FACE_SHIFT;
+            } else {
+                *c = up | NO_FACE << FACE_SHIFT;
+            }
+        }
+    }
+
+    /// Snapped pixel coordinates (pixel (c, r) covers [c, c+1) x [r, r+1) in units of
+    /// 1/`SUB`) of a point in face `f`'s coordinates, clamped a little outside the face so
+    /// that rounding in the clipper cannot overflow anything.
+    #[inline]
+    fn snap(&self, f: usize, p: DVec3) -> (i64, i64) {
+        let res = self.params.res;
+        let half = (res / 2) as f64;
+        let (rows, oy) = if f == 0 {
+            (res, half)
+        } else {
+            (res / 2, 0.0)
+        };
+        let d = p.z.max(f64::MIN_POSITIVE);
+        let inv = 1.0 / d;
+        let x = ((p.x * inv + 1.0) * half).clamp(-1.0, res as f64 + 1.0);
+        let y = (p.y * inv * half + oy).clamp(-1.0, rows as f64 + 1.0);
+        ((x * SUB_F) as i64, (y * SUB_F) as i64)
+    }
+
+    fn walk(&self, ctx: &mut Ctx) {
         if self.nodes.is_empty() {
             return;
         }
+        let fr = ctx.fr;
         let dirs = [
             fr.n,
             fr.n - fr.u,
@@ -443,7 +527,7 @@ impl Hemicube {
             top -= 1;
             let idx = stack[top] as usize;
             let node = self.nodes[idx];
-            stats.nodes_visited += 1;
+            ctx.stats.nodes_visited += 1;
             let rel = node.centre - fr.c;
             let mut lo = [0.0; 7];
             let mut hi = [0.0; 7];
@@ -480,13 +564,13 @@ impl Hemicube {
                 }
             }
             if out & Z != 0 || mask == 0 {
-                stats.nodes_culled += 1;
+                ctx.stats.nodes_culled += 1;
                 continue;
             }
             if node.count > 0 {
                 let s = node.start as usize;
                 for e in s..s + node.count as usize {
-                    self.element(fr, e, skip, mask, buf, stats);
+                    self.element(ctx, e, mask);
                 }
             } else if top + 2 <= stack.len() {
                 stack[top] = node.start;
@@ -496,36 +580,26 @@ impl Hemicube {
         }
     }
 
-    /// Projects element `e` (tree order) onto the faces in `mask` of the hemicube `fr`.
-    fn element(
-        &self,
-        fr: &Frame,
-        e: usize,
-        skip: usize,
-        mask: u8,
-        buf: &mut [u64],
-        stats: &mut RowStats,
-    ) {
+    /// Projects element `e` (tree order) onto the faces in `mask` of the hemicube.
+    fn element(&self, ctx: &mut Ctx, e: usize, mask: u8) {
         let el = &self.elems[e];
-        if el.id as usize == skip {
+        if el.id as usize == ctx.skip {
             return;
         }
-        stats.elements_tested += 1;
+        ctx.stats.elements_tested += 1;
         let len = el.len as usize;
-        let mut loc = [DVec3::ZERO; 4];
-        let mut zmax = f64::NEG_INFINITY;
-        let mut inside = (1u8 << FACES) - 1;
-        for k in 0..len {
-            let d = el.v[k] - fr.c;
-            let p = DVec3::new(fr.u.dot(d), fr.v.dot(d), fr.n.dot(d));
-            inside &= inside_faces(p);
-            zmax = zmax.max(p.z);
-            loc[k] = p;
+        let vi = &el.vi[..len];
+        let (mut all, mut any) = (u16::MAX, 0u16);
+        for &k in vi {
+            let c = ctx.code[k as usize];
+            all &= c;
+            any |= c;
         }
+        let fr = ctx.fr;
         // Distance of the centroid from the element's plane: > 0 when it faces the centroid.
         let h = el.offset - el.normal.dot(fr.c);
-        if zmax <= 0.0 || h.abs() <= self.plane_eps {
-            stats.culled_behind += 1;
+        if any & UP == 0 || h.abs() <= self.plane_eps {
+            ctx.stats.culled_behind += 1;
             return;
         }
         let key_id = if h < 0.0 { el.id } else { el.id | BACK };
@@ -534,34 +608,49 @@ impl Hemicube {
             fr.v.dot(el.normal),
             fr.n.dot(el.normal),
         );
+        let mut px = [0i64; 12];
+        let mut py = [0i64; 12];
         // Fast path (most elements): every vertex lies in the closed frustum of one face, so
         // the element needs no clipping and touches no other face (on any other face it could
         // only reach the shared border line, which holds no pixel centre).
-        let one = inside & mask;
+        let one = all as u8 & mask & ((1 << FACES) - 1);
         if one != 0 {
             let f = one.trailing_zeros() as usize;
-            stats.polygons_rasterised += 1;
-            let mut poly = [DVec3::ZERO; 4];
-            for k in 0..len {
-                poly[k] = to_face(f, loc[k]);
+            ctx.stats.polygons_rasterised += 1;
+            if (all >> FACE_SHIFT) & 7 == f as u16 && (any >> FACE_SHIFT) & 7 == f as u16 {
+                // Every vertex was snapped on this face already.
+                for (k, &v) in vi.iter().enumerate() {
+                    let [x, y] = ctx.xy[v as usize];
+                    px[k] = x as i64;
+                    py[k] = y as i64;
+                }
+            } else {
+                for (k, p) in el.vertices(&self.positions).enumerate() {
+                    (px[k], py[k]) = self.snap(f, to_face(f, local(fr, p)));
+                }
             }
-            stats.pixels_tested += self.raster(f, &poly[..len], to_face(f, nl), h, key_id, buf);
+            let nf = to_face(f, nl);
+            ctx.stats.pixels_tested +=
+                self.raster(f, &mut px, &mut py, len, nf, h, key_id, ctx.buf);
             return;
         }
+        let mut loc = [DVec3::ZERO; 4];
         let mut and_out = u16::MAX;
         let mut or_out = 0u16;
-        for p in &loc[..len] {
+        for (k, p) in el.vertices(&self.positions).enumerate() {
+            let p = local(fr, p);
             let code = outcode(p.x, p.y, p.z);
             and_out &= code;
             or_out |= code;
+            loc[k] = p;
         }
-        let mut any = false;
+        let mut drawn = false;
         for f in 0..FACES {
             if mask & (1 << f) == 0 || and_out & FACE_PLANES[f] != 0 {
                 continue;
             }
-            any = true;
-            stats.polygons_rasterised += 1;
+            drawn = true;
+            ctx.stats.polygons_rasterised += 1;
             let mut poly = [DVec3::ZERO; 12];
             for k in 0..len {
                 poly[k] = to_face(f, loc[k]);
@@ -573,21 +662,27 @@ impl Hemicube {
                     continue;
                 }
             }
+            for k in 0..m {
+                (px[k], py[k]) = self.snap(f, poly[k]);
+            }
             let nf = to_face(f, nl);
-            stats.pixels_tested += self.raster(f, &poly[..m], nf, h, key_id, buf);
+            ctx.stats.pixels_tested += self.raster(f, &mut px, &mut py, m, nf, h, key_id, ctx.buf);
         }
-        if !any {
-            stats.culled_frustum += 1;
+        if !drawn {
+            ctx.stats.culled_frustum += 1;
         }
     }
 
-    /// Rasterises a clipped polygon (face coordinates) into face `f` of the buffer: projects
-    /// it, snaps the vertices to 1/2^16 pixel and runs integer edge functions over its
-    /// bounding box. Returns the number of pixels depth-tested.
+    /// Rasterises a polygon of `m` vertices, snapped to 1/2^16 pixel (see [`Self::snap`]),
+    /// into face `f` of the buffer: integer edge functions over its bounding box; `nf` and
+    /// `h` give the depth plane. Returns the number of pixels depth-tested.
+    #[allow(clippy::too_many_arguments)]
     fn raster(
         &self,
         f: usize,
-        poly: &[DVec3],
+        px: &mut [i64; 12],
+        py: &mut [i64; 12],
+        m: usize,
         nf: DVec3,
         h: f64,
         key: u32,
@@ -600,25 +695,12 @@ impl Hemicube {
         } else {
             (res / 2, 0.0, res * res + (f - 1) * res * (res / 2))
         };
-        // Snapped pixel coordinates (pixel (c, r) covers [c, c+1) x [r, r+1)), clamped a
-        // little outside the face so that rounding in the clipper cannot overflow anything.
-        let (xhi, yhi) = (res as f64 + 1.0, rows as f64 + 1.0);
-        let m = poly.len();
-        let mut px = [0i64; 12];
-        let mut py = [0i64; 12];
         let (mut xmin, mut xmax, mut ymin, mut ymax) = (i64::MAX, i64::MIN, i64::MAX, i64::MIN);
-        for (k, p) in poly.iter().enumerate() {
-            let d = p.z.max(f64::MIN_POSITIVE);
-            let inv = 1.0 / d;
-            let x = ((p.x * inv + 1.0) * half).clamp(-1.0, xhi);
-            let y = (p.y * inv * half + oy).clamp(-1.0, yhi);
-            let (xi, yi) = ((x * SUB_F) as i64, (y * SUB_F) as i64);
-            px[k] = xi;
-            py[k] = yi;
-            xmin = xmin.min(xi);
-            xmax = xmax.max(xi);
-            ymin = ymin.min(yi);
-            ymax = ymax.max(yi);
+        for k in 0..m {
+            xmin = xmin.min(px[k]);
+            xmax = xmax.max(px[k]);
+            ymin = ymin.min(py[k]);
+            ymax = ymax.max(py[k]);
         }
         // Pixel centres (c + 1/2) inside the box.
         let c0 = ceil_div(xmin - SUB / 2, SUB).max(0);
@@ -646,7 +728,7 @@ impl Hemicube {
         // the wrong way, or two vertices on one point; the half-plane of such a tiny edge
         // would cut a wedge out of the polygon. Drop those vertices until it is convex (this
         // only moves the border by the rounding).
-        let m = convexify(&mut px, &mut py, m);
+        let m = convexify(px, py, m);
         if m < 3 {
             return 0;
         }
@@ -811,6 +893,24 @@ fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u
     tested
 }
 
+/// What the element loop of one hemicube works with.
+struct Ctx<'a> {
+    fr: &'a Frame,
+    /// The sender (mesh index).
+    skip: usize,
+    buf: &'a mut [u64],
+    code: &'a [u16],
+    xy: &'a [[i32; 2]],
+    stats: &'a mut RowStats,
+}
+
+/// A point in the hemicube's local coordinates (x, y along the tangents, z along the normal).
+#[inline]
+fn local(fr: &Frame, q: DVec3) -> DVec3 {
+    let d = q - fr.c;
+    DVec3::new(fr.u.dot(d), fr.v.dot(d), fr.n.dot(d))
+}
+
 /// The hemicube's frame: centroid and axes.
 struct Frame {
     c: DVec3,
@@ -899,15 +999,21 @@ fn delta_table(res: usize) -> (Vec<f32>, f64) {
 }
 
 /// Builds the tree over `elems[lo..hi]` in pre-order; returns the node index.
-fn build(elems: &mut [Elem], lo: usize, hi: usize, nodes: &mut Vec<Node>) -> usize {
+fn build(
+    elems: &mut [Elem],
+    pos: &[DVec3],
+    lo: usize,
+    hi: usize,
+    nodes: &mut Vec<Node>,
+) -> usize {
     let (mut bmin, mut bmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     let (mut cmin, mut cmax) = (bmin, bmax);
     for el in &elems[lo..hi] {
         let mut c = DVec3::ZERO;
-        for p in &el.v[..el.len as usize] {
-            bmin = bmin.min(*p);
-            bmax = bmax.max(*p);
-            c += *p;
+        for p in el.vertices(pos) {
+            bmin = bmin.min(p);
+            bmax = bmax.max(p);
+            c += p;
         }
         c /= el.len as f64;
         cmin = cmin.min(c);
@@ -933,15 +1039,15 @@ fn build(elems: &mut [Elem], lo: usize, hi: usize, nodes: &mut Vec<Node>) -> usi
     };
     let key = |el: &Elem| {
         let mut c = 0.0;
-        for p in &el.v[..el.len as usize] {
+        for p in el.vertices(pos) {
             c += p[axis];
         }
         c / el.len as f64
     };
     let mid = (lo + hi) / 2;
     elems[lo..hi].select_nth_unstable_by(mid - lo, |a, b| key(a).total_cmp(&key(b)));
-    build(elems, lo, mid, nodes);
-    let right = build(elems, mid, hi, nodes);
+    build(elems, pos, lo, mid, nodes);
+    let right = build(elems, pos, mid, hi, nodes);
     nodes[idx].start = right as u32;
     nodes[idx].count = 0;
     idx
