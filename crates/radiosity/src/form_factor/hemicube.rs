@@ -608,8 +608,6 @@ impl Hemicube {
             fr.v.dot(el.normal),
             fr.n.dot(el.normal),
         );
-        let mut px = [0i64; 12];
-        let mut py = [0i64; 12];
         // Fast path (most elements): every vertex lies in the closed frustum of one face, so
         // the element needs no clipping and touches no other face (on any other face it could
         // only reach the shared border line, which holds no pixel centre).
@@ -617,6 +615,8 @@ impl Hemicube {
         if one != 0 {
             let f = one.trailing_zeros() as usize;
             ctx.stats.polygons_rasterised += 1;
+            let mut px = [0i64; 4];
+            let mut py = [0i64; 4];
             if (all >> FACE_SHIFT) & 7 == f as u16 && (any >> FACE_SHIFT) & 7 == f as u16 {
                 // Every vertex was snapped on this face already.
                 for (k, &v) in vi.iter().enumerate() {
@@ -662,6 +662,8 @@ impl Hemicube {
                     continue;
                 }
             }
+            let mut px = [0i64; 12];
+            let mut py = [0i64; 12];
             for k in 0..m {
                 (px[k], py[k]) = self.snap(f, poly[k]);
             }
@@ -677,11 +679,11 @@ impl Hemicube {
     /// into face `f` of the buffer: integer edge functions over its bounding box; `nf` and
     /// `h` give the depth plane. Returns the number of pixels depth-tested.
     #[allow(clippy::too_many_arguments)]
-    fn raster(
+    fn raster<const N: usize>(
         &self,
         f: usize,
-        px: &mut [i64; 12],
-        py: &mut [i64; 12],
+        px: &mut [i64; N],
+        py: &mut [i64; N],
         m: usize,
         nf: DVec3,
         h: f64,
@@ -732,7 +734,7 @@ impl Hemicube {
         if m < 3 {
             return 0;
         }
-        let mut edges = [Edge::ALWAYS; 12];
+        let mut edges = [Edge::ALWAYS; N];
         let (cx0, cy0) = (c0 * SUB + SUB / 2, r0 * SUB + SUB / 2);
         for k in 0..m {
             let j = if k + 1 == m { 0 } else { k + 1 };
@@ -749,7 +751,10 @@ impl Hemicube {
                 step_y: dx * SUB,
             };
         }
-        let ne = m;
+        // The plane depth 1/d at the centre of pixel (c, r), with s = (c + 1/2) step - 1 and
+        // t = (r + 1/2 - oy) step: (nf.x s + nf.y t + nf.z) / h, linear in c and r.
+        let step = 1.0 / half;
+        let inv_h = 1.0 / h;
         let span = RasterSpan {
             c0: c0 as usize,
             c1: c1 as usize,
@@ -757,18 +762,12 @@ impl Hemicube {
             r1: r1 as usize,
             res,
             base,
-            oy,
-            step: 1.0 / half,
-            nf,
-            inv_h: 1.0 / h,
+            dc: nf.x * inv_h * step,
+            dr: nf.y * inv_h * step,
+            d0: (nf.x * (0.5 * step - 1.0) + nf.y * (0.5 - oy) * step + nf.z) * inv_h,
             key,
         };
-        if ne <= 4 {
-            let e4 = [edges[0], edges[1], edges[2], edges[3]];
-            fill(&e4, &span, buf)
-        } else {
-            fill(&edges, &span, buf)
-        }
+        fill(&edges, &span, buf)
     }
 }
 
@@ -789,7 +788,7 @@ fn ceil_div(a: i64, b: i64) -> i64 {
 
 /// Removes the vertices of a counter-clockwise polygon (snapped coordinates) where it does not
 /// turn left (collinear, repeated or reflex corners) until none is left; returns the count.
-fn convexify(px: &mut [i64; 12], py: &mut [i64; 12], mut m: usize) -> usize {
+fn convexify<const N: usize>(px: &mut [i64; N], py: &mut [i64; N], mut m: usize) -> usize {
     let mut k = 0usize;
     let mut clean = 0usize; // corners checked in a row without a removal
     while m >= 3 && clean < m {
@@ -851,10 +850,10 @@ struct RasterSpan {
     r1: usize,
     res: usize,
     base: usize,
-    oy: f64,
-    step: f64,
-    nf: DVec3,
-    inv_h: f64,
+    /// 1/d at the centre of pixel (c, r) of the face is `d0 + c dc + r dr`.
+    dc: f64,
+    dr: f64,
+    d0: f64,
     key: u32,
 }
 
@@ -863,25 +862,26 @@ struct RasterSpan {
 fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
     let mut wrow = edges.map(|e| e.w);
     let mut tested = 0u64;
+    let first = s.d0 + s.c0 as f64 * s.dc;
     for r in s.r0..s.r1 {
-        let t = (r as f64 + 0.5 - s.oy) * s.step;
         let row = &mut buf[s.base + r * s.res + s.c0..s.base + r * s.res + s.c1];
         let mut w = wrow;
-        for (c, slot) in (s.c0..).zip(row.iter_mut()) {
+        let mut depth = first + r as f64 * s.dr;
+        for slot in row.iter_mut() {
             let mut all = 0i64;
             for e in &w {
                 all |= *e;
             }
             if all >= 0 {
-                // The exact plane depth at the pixel centre, as 1/d.
-                let sx = (c as f64 + 0.5) * s.step - 1.0;
-                let invd = ((s.nf.x * sx + s.nf.y * t + s.nf.z) * s.inv_h) as f32;
-                let k = ((invd.max(f32::MIN_POSITIVE).to_bits() as u64) << 32) | s.key as u64;
+                // The plane depth at the pixel centre, as 1/d.
+                let invd = (depth as f32).max(f32::MIN_POSITIVE);
+                let k = ((invd.to_bits() as u64) << 32) | s.key as u64;
                 if k > *slot {
                     *slot = k;
                 }
                 tested += 1;
             }
+            depth += s.dc;
             for (e, ed) in w.iter_mut().zip(edges) {
                 *e += ed.step_x;
             }
