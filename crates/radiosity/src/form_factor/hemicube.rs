@@ -472,7 +472,12 @@ impl Hemicube {
         let nv = self.positions.len();
         code.resize(nv, 0);
         xy.resize(nv, [0, 0]);
-        for ((q, c), s) in self.positions.iter().zip(code.iter_mut()).zip(xy.iter_mut()) {
+        for ((q, c), s) in self
+            .positions
+            .iter()
+            .zip(code.iter_mut())
+            .zip(xy.iter_mut())
+        {
             let p = local(fr, *q);
             let inside = inside_faces(p) as u16;
             let up = if p.z > 0.0 { UP } else { 0 };
@@ -494,11 +499,7 @@ impl Hemicube {
     fn snap(&self, f: usize, p: DVec3) -> (i64, i64) {
         let res = self.params.res;
         let half = (res / 2) as f64;
-        let (rows, oy) = if f == 0 {
-            (res, half)
-        } else {
-            (res / 2, 0.0)
-        };
+        let (rows, oy) = if f == 0 { (res, half) } else { (res / 2, 0.0) };
         let d = p.z.max(f64::MIN_POSITIVE);
         let inv = 1.0 / d;
         let x = ((p.x * inv + 1.0) * half).clamp(-1.0, res as f64 + 1.0);
@@ -630,8 +631,7 @@ impl Hemicube {
                 }
             }
             let nf = to_face(f, nl);
-            ctx.stats.pixels_tested +=
-                self.raster(f, &mut px, &mut py, len, nf, h, key_id, ctx.buf);
+            ctx.stats.pixels_tested += self.raster_small(f, px, py, len, nf, h, key_id, ctx.buf);
             return;
         }
         let mut loc = [DVec3::ZERO; 4];
@@ -675,6 +675,72 @@ impl Hemicube {
         }
     }
 
+    /// [`Self::raster`] for a triangle or quadrilateral, with less setup: orientation and
+    /// convexity from the edge vectors (a non-convex one goes to [`Self::raster`]).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn raster_small(
+        &self,
+        f: usize,
+        px: [i64; 4],
+        py: [i64; 4],
+        m: usize,
+        nf: DVec3,
+        h: f64,
+        key: u32,
+        buf: &mut [u64],
+    ) -> u64 {
+        let res = self.params.res;
+        let (rows, oy, base) = face_layout(f, res);
+        let Some((c0, c1, r0, r1)) = pixel_box(&px, &py, m, res, rows) else {
+            return 0;
+        };
+        let mut dx = [0i64; 4];
+        let mut dy = [0i64; 4];
+        let mut area2 = 0i64;
+        for k in 0..m {
+            let j = if k + 1 == m { 0 } else { k + 1 };
+            dx[k] = px[j] - px[k];
+            dy[k] = py[j] - py[k];
+            area2 += px[k] * dy[k] - py[k] * dx[k];
+        }
+        if area2 == 0 {
+            return 0;
+        }
+        // Counter-clockwise: taking every edge backwards negates its function, so a
+        // clockwise polygon only needs its edge vectors negated (each still passes through
+        // its start point).
+        if area2 < 0 {
+            for k in 0..m {
+                dx[k] = -dx[k];
+                dy[k] = -dy[k];
+            }
+        }
+        // A triangle of non-zero area is convex; a quadrilateral must turn left at every
+        // corner, or it goes the careful way.
+        if m == 4 {
+            for k in 0..4 {
+                let a = (k + 3) & 3;
+                // Negating both edge vectors keeps the cross product: compare with the
+                // orientation instead.
+                let turn = dx[a] * dy[k] - dy[a] * dx[k];
+                if (area2 > 0 && turn <= 0) || (area2 < 0 && turn >= 0) {
+                    let (mut qx, mut qy) = ([0i64; 12], [0i64; 12]);
+                    qx[..4].copy_from_slice(&px);
+                    qy[..4].copy_from_slice(&py);
+                    return self.raster(f, &mut qx, &mut qy, 4, nf, h, key, buf);
+                }
+            }
+        }
+        let (cx0, cy0) = (c0 * SUB + SUB / 2, r0 * SUB + SUB / 2);
+        let mut edges = [Edge::ALWAYS; 4];
+        for k in 0..m {
+            edges[k] = Edge::new(dx[k], dy[k], px[k], py[k], cx0, cy0);
+        }
+        let span = RasterSpan::new((c0, c1, r0, r1), res, base, oy, nf, h, key);
+        fill(&edges, &span, buf)
+    }
+
     /// Rasterises a polygon of `m` vertices, snapped to 1/2^16 pixel (see [`Self::snap`]),
     /// into face `f` of the buffer: integer edge functions over its bounding box; `nf` and
     /// `h` give the depth plane. Returns the number of pixels depth-tested.
@@ -691,27 +757,10 @@ impl Hemicube {
         buf: &mut [u64],
     ) -> u64 {
         let res = self.params.res;
-        let half = (res / 2) as f64;
-        let (rows, oy, base) = if f == 0 {
-            (res, half, 0)
-        } else {
-            (res / 2, 0.0, res * res + (f - 1) * res * (res / 2))
-        };
-        let (mut xmin, mut xmax, mut ymin, mut ymax) = (i64::MAX, i64::MIN, i64::MAX, i64::MIN);
-        for k in 0..m {
-            xmin = xmin.min(px[k]);
-            xmax = xmax.max(px[k]);
-            ymin = ymin.min(py[k]);
-            ymax = ymax.max(py[k]);
-        }
-        // Pixel centres (c + 1/2) inside the box.
-        let c0 = ceil_div(xmin - SUB / 2, SUB).max(0);
-        let c1 = (floor_div(xmax - SUB / 2, SUB) + 1).min(res as i64);
-        let r0 = ceil_div(ymin - SUB / 2, SUB).max(0);
-        let r1 = (floor_div(ymax - SUB / 2, SUB) + 1).min(rows as i64);
-        if c0 >= c1 || r0 >= r1 {
+        let (rows, oy, base) = face_layout(f, res);
+        let Some((c0, c1, r0, r1)) = pixel_box(px, py, m, res, rows) else {
             return 0;
-        }
+        };
         // Orientation: twice the signed area (exact); counter-clockwise (x right, y down as
         // rows go) from here on, so the interior is where every edge function is positive.
         let mut area2 = 0i64;
@@ -739,35 +788,17 @@ impl Hemicube {
         for k in 0..m {
             let j = if k + 1 == m { 0 } else { k + 1 };
             let (dx, dy) = (px[j] - px[k], py[j] - py[k]);
-            // Half-open rule: a centre exactly on an edge belongs to the polygon when the
-            // interior lies to its right (+x, a left edge) or, for a horizontal edge, below
-            // it (+y, the top edge): what a scanline walk with `y0 <= yc < y1` and
-            // `xl <= xc < xr` gives, so neighbours that share an edge never both win a pixel.
-            let inclusive = dy < 0 || (dy == 0 && dx > 0);
-            let w = dx * (cy0 - py[k]) - dy * (cx0 - px[k]) - if inclusive { 0 } else { 1 };
-            edges[k] = Edge {
-                w,
-                step_x: -dy * SUB,
-                step_y: dx * SUB,
-            };
+            edges[k] = Edge::new(dx, dy, px[k], py[k], cx0, cy0);
         }
-        // The plane depth 1/d at the centre of pixel (c, r), with s = (c + 1/2) step - 1 and
-        // t = (r + 1/2 - oy) step: (nf.x s + nf.y t + nf.z) / h, linear in c and r.
-        let step = 1.0 / half;
-        let inv_h = 1.0 / h;
-        let span = RasterSpan {
-            c0: c0 as usize,
-            c1: c1 as usize,
-            r0: r0 as usize,
-            r1: r1 as usize,
-            res,
-            base,
-            dc: nf.x * inv_h * step,
-            dr: nf.y * inv_h * step,
-            d0: (nf.x * (0.5 * step - 1.0) + nf.y * (0.5 - oy) * step + nf.z) * inv_h,
-            key,
-        };
-        fill(&edges, &span, buf)
+        let span = RasterSpan::new((c0, c1, r0, r1), res, base, oy, nf, h, key);
+        // As few edges per pixel as the polygon has (padding costs as much as an edge).
+        if m <= 4 {
+            fill(&first_edges::<N, 4>(&edges), &span, buf)
+        } else if m <= 8 {
+            fill(&first_edges::<N, 8>(&edges), &span, buf)
+        } else {
+            fill(&edges, &span, buf)
+        }
     }
 }
 
@@ -834,6 +865,23 @@ struct Edge {
 }
 
 impl Edge {
+    /// The edge through (x, y) along (dx, dy) of a counter-clockwise polygon, its function at
+    /// the pixel centre (cx, cy), all in snapped units.
+    #[inline]
+    fn new(dx: i64, dy: i64, x: i64, y: i64, cx: i64, cy: i64) -> Edge {
+        // Half-open rule: a centre exactly on an edge belongs to the polygon when the
+        // interior lies to its right (+x, a left edge) or, for a horizontal edge, below it
+        // (+y, the top edge): what a scanline walk with `y0 <= yc < y1` and `xl <= xc < xr`
+        // gives, so neighbours that share an edge never both win a pixel.
+        let inclusive = dy < 0 || (dy == 0 && dx > 0);
+        let w = dx * (cy - y) - dy * (cx - x) - if inclusive { 0 } else { 1 };
+        Edge {
+            w,
+            step_x: -dy * SUB,
+            step_y: dx * SUB,
+        }
+    }
+
     /// Padding: an edge every pixel is inside of.
     const ALWAYS: Edge = Edge {
         w: 0,
@@ -857,6 +905,77 @@ struct RasterSpan {
     key: u32,
 }
 
+impl RasterSpan {
+    /// The box `(c0, c1, r0, r1)` of face pixels and the depth plane: 1/d at the centre of
+    /// pixel (c, r), with s = (c + 1/2) step - 1 and t = (r + 1/2 - oy) step, is
+    /// (nf.x s + nf.y t + nf.z) / h, linear in c and r.
+    #[inline]
+    fn new(
+        (c0, c1, r0, r1): (i64, i64, i64, i64),
+        res: usize,
+        base: usize,
+        oy: f64,
+        nf: DVec3,
+        h: f64,
+        key: u32,
+    ) -> RasterSpan {
+        let step = 2.0 / res as f64;
+        let inv_h = 1.0 / h;
+        RasterSpan {
+            c0: c0 as usize,
+            c1: c1 as usize,
+            r0: r0 as usize,
+            r1: r1 as usize,
+            res,
+            base,
+            dc: nf.x * inv_h * step,
+            dr: nf.y * inv_h * step,
+            d0: (nf.x * (0.5 * step - 1.0) + nf.y * (0.5 - oy) * step + nf.z) * inv_h,
+            key,
+        }
+    }
+}
+
+/// Rows, row offset `oy` (in pixels, of the face's t = 0) and first buffer index of face `f`.
+#[inline]
+fn face_layout(f: usize, res: usize) -> (usize, f64, usize) {
+    if f == 0 {
+        (res, (res / 2) as f64, 0)
+    } else {
+        (res / 2, 0.0, res * res + (f - 1) * res * (res / 2))
+    }
+}
+
+/// The pixels whose centres lie in the bounding box of the first `m` snapped vertices, as
+/// `(c0, c1, r0, r1)` (half-open), or `None` when there are none.
+#[inline]
+fn pixel_box(
+    px: &[i64],
+    py: &[i64],
+    m: usize,
+    res: usize,
+    rows: usize,
+) -> Option<(i64, i64, i64, i64)> {
+    let (mut xmin, mut xmax, mut ymin, mut ymax) = (i64::MAX, i64::MIN, i64::MAX, i64::MIN);
+    for k in 0..m {
+        xmin = xmin.min(px[k]);
+        xmax = xmax.max(px[k]);
+        ymin = ymin.min(py[k]);
+        ymax = ymax.max(py[k]);
+    }
+    let c0 = ceil_div(xmin - SUB / 2, SUB).max(0);
+    let c1 = (floor_div(xmax - SUB / 2, SUB) + 1).min(res as i64);
+    let r0 = ceil_div(ymin - SUB / 2, SUB).max(0);
+    let r1 = (floor_div(ymax - SUB / 2, SUB) + 1).min(rows as i64);
+    (c0 < c1 && r0 < r1).then_some((c0, c1, r0, r1))
+}
+
+/// The first `M` of `N` edges (`M <= N`).
+#[inline]
+fn first_edges<const N: usize, const M: usize>(edges: &[Edge; N]) -> [Edge; M] {
+    std::array::from_fn(|k| edges[k])
+}
+
 /// Depth-tests every pixel of the box whose centre is inside all `edges`; returns how many.
 #[inline]
 fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
@@ -867,12 +986,18 @@ fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u
         let row = &mut buf[s.base + r * s.res + s.c0..s.base + r * s.res + s.c1];
         let mut w = wrow;
         let mut depth = first + r as f64 * s.dr;
+        let mut entered = false;
         for slot in row.iter_mut() {
             let mut all = 0i64;
             for e in &w {
                 all |= *e;
             }
-            if all >= 0 {
+            if all < 0 {
+                if entered {
+                    break; // convex: the rest of the row is outside
+                }
+            } else {
+                entered = true;
                 // The plane depth at the pixel centre, as 1/d.
                 let invd = (depth as f32).max(f32::MIN_POSITIVE);
                 let k = ((invd.to_bits() as u64) << 32) | s.key as u64;
@@ -999,13 +1124,7 @@ fn delta_table(res: usize) -> (Vec<f32>, f64) {
 }
 
 /// Builds the tree over `elems[lo..hi]` in pre-order; returns the node index.
-fn build(
-    elems: &mut [Elem],
-    pos: &[DVec3],
-    lo: usize,
-    hi: usize,
-    nodes: &mut Vec<Node>,
-) -> usize {
+fn build(elems: &mut [Elem], pos: &[DVec3], lo: usize, hi: usize, nodes: &mut Vec<Node>) -> usize {
     let (mut bmin, mut bmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     let (mut cmin, mut cmax) = (bmin, bmax);
     for el in &elems[lo..hi] {
