@@ -109,11 +109,13 @@ use std::f64::consts::PI;
 /// How the hemicube skips elements that cannot be seen.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Culling {
-    /// Test every element (base plane and frusta per element): the reference for measurements.
+    /// Test every element (base plane and frusta per element, from the per-vertex codes of
+    /// one pass over the mesh vertices). The default: measured faster than [`Culling::Bvh`]
+    /// on the Cornell box (see the module header).
+    #[default]
     None,
     /// Walk a bounding-volume hierarchy, skipping whole subtrees behind the base plane or
     /// outside all five face frusta.
-    #[default]
     Bvh,
 }
 
@@ -134,7 +136,7 @@ impl Default for HemicubeParams {
         HemicubeParams {
             res: 128,
             jitter: None,
-            culling: Culling::Bvh,
+            culling: Culling::None,
         }
     }
 }
@@ -211,6 +213,8 @@ pub struct Hemicube {
     params: HemicubeParams,
     n: usize,
     area: Vec<f64>,
+    /// `1 / area` (0 for a degenerate element), for columns.
+    inv_area: Vec<f64>,
     centroid: Vec<DVec3>,
     normal: Vec<DVec3>,
     elems: Vec<Elem>,
@@ -376,6 +380,11 @@ impl Hemicube {
             params,
             n,
             area: mesh.area.clone(),
+            inv_area: mesh
+                .area
+                .iter()
+                .map(|&a| if a > 0.0 { 1.0 / a } else { 0.0 })
+                .collect(),
             centroid: mesh.centroid.clone(),
             normal: mesh.normal.clone(),
             elems,
@@ -1187,6 +1196,20 @@ impl FormFactorMethod for Hemicube {
 
     fn row(&self, i: ElementId, out: &mut [f32]) {
         self.row_stats(i, out);
+    }
+
+    /// Row j and reciprocity, `F_ij = A_j F_ji / A_i`, with the inverse areas stored (a
+    /// multiplication per entry, no division).
+    fn column(&self, j: ElementId, out: &mut [f32]) {
+        self.row_stats(j, out);
+        let Some(&aj) = self.area.get(j.index()) else {
+            return;
+        };
+        for (f, inv) in out.iter_mut().zip(&self.inv_area) {
+            if *f != 0.0 {
+                *f = (aj * *f as f64 * inv) as f32;
+            }
+        }
     }
 }
 

@@ -71,6 +71,11 @@ pub struct Southwell<'a> {
     b: Vec<DVec3>,
     unshot: Vec<DVec3>,
     column: Vec<f32>,
+    /// Column buffers of a batch, reused.
+    columns: Vec<Vec<f32>>,
+    /// The elements with the most unshot power, most first, as the last batch left them
+    /// (empty: unknown).
+    top: Vec<(f64, usize)>,
     total_area: f64,
     rho_avg: DVec3,
     /// Element to shoot next.
@@ -112,6 +117,8 @@ impl<'a> Southwell<'a> {
             b: system.emission.to_vec(),
             unshot: system.emission.to_vec(),
             column: vec![0.0; n],
+            columns: Vec::new(),
+            top: Vec::new(),
             total_area,
             rho_avg,
             next: 0,
@@ -135,8 +142,9 @@ impl<'a> Southwell<'a> {
 
     /// `k` shots at once: the `k` elements with the most unshot power shoot the unshot
     /// radiosity they hold now; their columns are computed in parallel (what makes shooting
-    /// with on-demand hemicubes use every core), then applied one after the other. Energy they
-    /// receive from each other in the batch stays unshot for later. `k = 1` is [`Self::shoot`].
+    /// with on-demand hemicubes use every core), then applied together in one pass over the
+    /// elements, which also sums the powers and picks the next batch. Energy they receive
+    /// from each other in the batch stays unshot for later. `k = 1` is [`Self::shoot`].
     pub fn shoot_batch(&mut self, k: usize) -> Result<()> {
         use rayon::prelude::*;
         let n = self.b.len();
@@ -146,49 +154,59 @@ impl<'a> Southwell<'a> {
         if k <= 1 {
             return self.shoot();
         }
-        let sys = &self.system;
-        let mut order: Vec<(f64, usize)> = (0..n)
-            .map(|i| (sys.area[i] * l1(self.unshot[i]), i))
+        let sys = self.system;
+        if self.top.len() < k {
+            // Not known from the last batch (first batch, or a larger one): one pass.
+            let mut top = Vec::with_capacity(k);
+            for i in 0..n {
+                push_top(&mut top, k, sys.area[i] * l1(self.unshot[i]), i);
+            }
+            self.top = top;
+        }
+        let shooters: Vec<usize> = self.top[..k.min(self.top.len())]
+            .iter()
             .filter(|(p, _)| *p > 0.0)
+            .map(|(_, i)| *i)
             .collect();
-        let k = k.min(order.len());
+        let k = shooters.len();
         if k == 0 {
             return Ok(());
         }
-        order.select_nth_unstable_by(k - 1, |a, b| b.0.total_cmp(&a.0));
-        let shooters: Vec<usize> = order[..k].iter().map(|(_, i)| *i).collect();
-        let transport = self.transport;
-        let columns: Vec<Vec<f32>> = shooters
-            .par_iter()
-            .map(|&j| {
-                let mut c = vec![0.0f32; n];
-                transport.column(j, &mut c);
-                c
-            })
-            .collect();
-        for (&j, column) in shooters.iter().zip(&columns) {
-            let s = self.w * self.unshot[j];
-            self.unshot[j] -= s;
-            for i in 0..n {
-                let d = sys.rho[i] * (column[i] as f64 * s);
-                self.b[i] += d;
-                self.unshot[i] += d;
-            }
-            self.shots += 1;
+        if self.columns.len() < k {
+            self.columns.resize_with(k, || vec![0.0f32; n]);
         }
-        let (mut unshot_power, mut power, mut best, mut next) = (0.0, 0.0, -1.0, 0);
+        let transport = self.transport;
+        self.columns[..k]
+            .par_iter_mut()
+            .zip(&shooters)
+            .for_each(|(c, &j)| transport.column(j, c));
+        let shot: Vec<DVec3> = shooters.iter().map(|&j| self.w * self.unshot[j]).collect();
+        for (&j, s) in shooters.iter().zip(&shot) {
+            self.unshot[j] -= *s;
+        }
+        let columns = &self.columns[..k];
+        let keep = self.top.len().max(k);
+        let mut top = std::mem::take(&mut self.top);
+        top.clear();
+        let (mut unshot_power, mut power) = (0.0, 0.0);
         for i in 0..n {
+            let mut got = DVec3::ZERO;
+            for (c, s) in columns.iter().zip(&shot) {
+                got += c[i] as f64 * *s;
+            }
+            let d = sys.rho[i] * got;
+            self.b[i] += d;
+            self.unshot[i] += d;
             let p = sys.area[i] * l1(self.unshot[i]);
             unshot_power += p;
             power += sys.area[i] * l1(self.b[i]);
-            if p > best {
-                best = p;
-                next = i;
-            }
+            push_top(&mut top, keep, p, i);
         }
+        self.next = top[0].1;
+        self.top = top;
         self.unshot_power = unshot_power;
         self.power = power;
-        self.next = next;
+        self.shots += k;
         check_finite("southwell", self.residual())
     }
 
@@ -199,6 +217,7 @@ impl<'a> Southwell<'a> {
             return Ok(());
         }
         let j = self.next;
+        self.top.clear();
         self.transport.column(j, &mut self.column);
         let s = self.w * self.unshot[j];
         self.unshot[j] -= s;
@@ -252,6 +271,19 @@ impl<'a> Southwell<'a> {
             .sum();
         unshot / self.total_area / (DVec3::ONE - self.rho_avg)
     }
+}
+
+/// Keeps `top` the (at most) `k` largest `(p, i)` seen, largest first; ties keep the earlier.
+#[inline]
+fn push_top(top: &mut Vec<(f64, usize)>, k: usize, p: f64, i: usize) {
+    if top.len() == k {
+        if p <= top[k - 1].0 {
+            return;
+        }
+        top.pop();
+    }
+    let at = top.iter().position(|(q, _)| p > *q).unwrap_or(top.len());
+    top.insert(at, (p, i));
 }
 
 impl Solver for Southwell<'_> {
