@@ -25,39 +25,64 @@
 //! # Rasteriser
 //!
 //! A CPU rasteriser of our own, not a GPU: the library must run where there is no GPU, the
-//! coverage rule must be exact and documented (a pixel belongs to a polygon iff its centre is
-//! inside, half-open on shared edges so neighbours never both win a pixel, depth = exact
-//! plane depth at the pixel centre, not an interpolated z), and each worker thread keeps its
-//! own buffer (one `u64` per pixel: depth bits above, element id below, so a single integer
-//! `max` is the depth test). Polygons are clipped homogeneously in 3-D against the face's
-//! frustum planes (`|x| <= d`, `|y| <= d`, and `y >= 0` on a side face, with `d` the depth
-//! along the face axis) plus a near plane before the perspective divide, so elements that
-//! cross the base plane or pass beside the eye project correctly. Rows are independent, so
+//! coverage rule must be exact and documented, and each worker thread keeps its own buffer
+//! (one `u64` per pixel: depth bits above, element id below, so a single integer `max` is
+//! the depth test).
+//!
+//! Coverage rule: a pixel belongs to a polygon iff its centre is inside the polygon whose
+//! projected vertices are snapped to 1/65536 pixel; a centre exactly on an edge belongs to
+//! the polygon on the edge's right (+x) side, or below it (+y) for a horizontal edge (the
+//! half-open rule of a scanline walk `y0 <= yc < y1`, `xl <= xc < xr`), so two polygons
+//! that share an edge never both win a pixel and leave no gap. The test is exact: integer
+//! edge functions (`i64`) on the snapped coordinates, stepped across the polygon's bounding
+//! box of pixel centres. A corner that snapping leaves bent the wrong way (or doubled) is
+//! dropped first, so a nearly straight corner cannot cut a wedge out of the polygon. Depth is
+//! the plane depth `1/d` at the pixel centre (linear in the pixel indices, computed in `f64`,
+//! stored as `f32`), not an interpolated z.
+//!
+//! Every mesh vertex is transformed into the hemicube's frame once per hemicube (vertices
+//! are shared by about four elements), classified by the face frusta that hold it, and
+//! snapped on the first of them. An element whose vertices all lie in one face's closed
+//! frustum (most of them) is rasterised on that face from those snapped vertices, with no
+//! clipping (on any other face it could only reach the shared border line, which holds no
+//! pixel centre). The others are clipped in 3-D against each face's frustum planes
+//! (`|x| <= d`, `|y| <= d`, and `y >= 0` on a side face, with `d` the depth along the face
+//! axis) plus a near plane before the perspective divide, so elements that cross the base
+//! plane or pass beside the eye project correctly. Rows are independent, so
 //! [`FormFactorMethod::matrix`] runs them in parallel (rayon); one hemicube allocates nothing
-//! (the pixel buffer is thread local and reused).
+//! (pixel buffer and vertex codes are thread local and reused).
 //!
 //! # Culling
 //!
-//! A bounding-volume hierarchy over the element bounds (our own binary tree, median split,
-//! leaves of up to 4 elements) is walked once per hemicube. For every node the 13 half-spaces
-//! that bound the five face frusta are tested against its box; a node is skipped when it is
-//! entirely behind the base plane of i or outside all five frusta, and each element then goes
-//! only to the faces whose frustum it may touch (per-vertex outcodes; clipping only against
-//! the planes some vertex is outside of). There is no occlusion (hierarchical z) culling.
-//! Savings measured on the Cornell box and on an occluder grid are in `bench/HEMICUBE.md`.
+//! Default [`Culling::None`]: every element is tested, from the codes of its vertices
+//! (behind the base plane: no vertex above it; in the plane of i: skipped). [`Culling::Bvh`]
+//! walks a bounding-volume hierarchy over the element bounds (our own binary tree, median
+//! split, leaves of up to 4 elements): for every node the 13 half-spaces that bound the five
+//! face frusta are tested against its box; a node is skipped when it is entirely behind the
+//! base plane of i or outside all five frusta. Since the vertex pass made the per-element
+//! test cheap, the walk costs more than it saves on the Cornell box (10k elements, res 128:
+//! 13.0 vs 11.6 M instructions per row, callgrind), hence the default. There is no occlusion
+//! (hierarchical z) culling. Measurements are in `bench/HEMICUBE.md`.
 //!
 //! # Parameters
 //!
 //! [`HemicubeParams`]: `res` (even, 2..=4096, default 128), `jitter` (default `None`: every
 //! hemicube has the same orientation about the normal; `Some(seed)` rotates the hemicube of
-//! each element by a pseudo-random angle, see below), `culling` (default [`Culling::Bvh`];
-//! [`Culling::None`] tests every element, for measurements).
+//! each element by a pseudo-random angle, see below), `culling` (default [`Culling::None`];
+//! [`Culling::Bvh`] walks the tree).
 //!
 //! # Cost
 //!
-//! Per row: a tree walk (about the elements in the hemisphere), one projection per element
-//! and face it touches, one write per covered pixel, `3 res^2` pixel reads to gather the row.
-//! Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128) plus the mesh copy.
+//! Per row: one pass over the mesh vertices (transform, classify, snap), a few dozen
+//! operations per element to cull it or gather its snapped vertices, a small setup per
+//! polygon (bounding box, orientation, edge functions), a few integer operations per pixel
+//! centre of its bounding box and a depth write per covered pixel, and `3 res^2` pixel reads
+//! to gather the row and clear the buffer. Cornell box, 10k elements, res 128: about 11.6 M
+//! instructions per row (was 20 M with the f64 scanline rasteriser and per-element
+//! transforms), 19% of the polygons have no pixel centre in their box and most of the others
+//! a box of 2 x 2 to 4 x 4. A column ([`FormFactorMethod::column`]) is the row scaled by
+//! stored inverse areas. Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128)
+//! plus 10 bytes per mesh vertex, and the mesh copy.
 //!
 //! # Errors (limits), measured
 //!
@@ -461,12 +486,11 @@ impl Hemicube {
                     }
                 }
             }
-            let buf = &mut pixels[..];
-            for (p, key) in buf.iter_mut().enumerate() {
+            for (key, &d) in pixels.iter_mut().zip(&self.delta) {
                 if *key != 0 {
                     let id = *key as u32;
                     if id & BACK == 0 {
-                        out[id as usize] += self.delta[p];
+                        out[id as usize] += d;
                     }
                     *key = 0;
                 }

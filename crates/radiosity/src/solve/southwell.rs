@@ -33,9 +33,12 @@
 //!
 //! Overrelaxation: with `w > 1` each shot sends `w` times the unshot radiosity, leaving
 //! `(1 - w) db_j` (negative: later shots take it back). Off (`w = 1`) by default; a factor
-//! somewhat above 1 can save shots (overshooting: Feda & Purgathofer 1992; Shao & Badler
-//! 1993); not tuned here. Then the unshot
-//! power is no longer monotone, and iterates are no longer lower bounds.
+//! somewhat above 1 saves shots (overshooting: Feda & Purgathofer 1992; Shao & Badler 1993).
+//! Then the unshot power is no longer monotone, and iterates are no longer lower bounds.
+//! Measured on the Cornell box with hemicube columns (res 128, batches of 2) to 1% unshot
+//! (`cargo run --release -p radiosity --example southwell_shots -- N 0.01 W...`), shots per
+//! element for w = 1 / 1.1 / 1.15 / 1.2 / 1.3 / 1.5: 2,000 elements 2.16 / 1.60 / 1.54 /
+//! 1.68 / 2.21 / 3.70; 4,000 elements 2.14 / 1.58 / 1.53 / 1.68 (w = 1.15 saves 28%).
 //!
 //! Residual: the unshot fraction `||db|| / ||b||` (power norm, see [`super`]), i.e. unshot
 //! power over the total power the solution so far carries. `db` is exactly the residual of the
@@ -49,7 +52,8 @@
 //! tolerance is reached mid-batch.
 //!
 //! Cost: per shot one column (a strided read of a dense matrix, or one form-factor row on
-//! demand) and `O(n)`; memory 2 vectors of `n` and one column. Progressive: a useful image after
+//! demand) and `O(n)` (in batches: one pass over the elements per batch, which applies the
+//! batch's columns, sums the powers and keeps the next batch's shooters); memory 2 vectors of `n` and one column. Progressive: a useful image after
 //! a few shots, but to full convergence it needs as many column evaluations as Jacobi needs
 //! row evaluations, or more.
 
