@@ -1019,26 +1019,18 @@ fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u
         let row = &mut buf[s.base + r * s.res + s.c0..s.base + r * s.res + s.c1];
         let mut w = wrow;
         let mut depth = first + r as f64 * s.dr;
-        let mut entered = false;
         for slot in row.iter_mut() {
             let mut all = 0i64;
             for e in &w {
                 all |= *e;
             }
-            if all < 0 {
-                if entered {
-                    break; // convex: the rest of the row is outside
-                }
-            } else {
-                entered = true;
-                // The plane depth at the pixel centre, as 1/d.
-                let invd = (depth as f32).max(f32::MIN_POSITIVE);
-                let k = ((invd.to_bits() as u64) << 32) | s.key as u64;
-                if k > *slot {
-                    *slot = k;
-                }
-                tested += 1;
-            }
+            // Without branches (a polygon border would mispredict twice per row): the key,
+            // or 0 outside, through the `max` depth test. 1/d at the pixel centre.
+            let inside = !((all >> 63) as u64);
+            let invd = (depth as f32).max(f32::MIN_POSITIVE);
+            let k = (((invd.to_bits() as u64) << 32) | s.key as u64) & inside;
+            *slot = (*slot).max(k);
+            tested += inside & 1;
             depth += s.dc;
             for (e, ed) in w.iter_mut().zip(edges) {
                 *e += ed.step_x;
