@@ -30,7 +30,7 @@
 //! the depth test).
 //!
 //! Coverage rule: a pixel belongs to a polygon iff its centre is inside the polygon whose
-//! projected vertices are snapped to 1/65536 pixel; a centre exactly on an edge belongs to
+//! projected vertices are snapped to the nearest 1/65536 pixel; a centre exactly on an edge belongs to
 //! the polygon on the edge's right (+x) side, or below it (+y) for a horizontal edge (the
 //! half-open rule of a scanline walk `y0 <= yc < y1`, `xl <= xc < xr`), so two polygons
 //! that share an edge never both win a pixel and leave no gap. The test is exact: integer
@@ -103,18 +103,21 @@
 //!
 //! | res | parallel | perpendicular | discs | occluded | parallel jitter | perp. jitter |
 //! |-----|----------|---------------|-------|----------|-----------------|--------------|
-//! | 8 | -2.471% | -1.585% | +0.135% | -4.349% | -1.065% | +0.457% |
-//! | 16 | -0.163% | -0.079% | -0.056% | +0.143% | -0.273% | +0.003% |
-//! | 32 | -0.467% | +0.039% | -0.003% | -1.009% | -0.039% | +0.016% |
-//! | 64 | +0.024% | -0.032% | -0.002% | -0.041% | +0.031% | -0.021% |
-//! | 128 | +0.149% | -0.048% | +0.011% | +0.296% | +0.040% | -0.005% |
-//! | 256 | +0.037% | -0.016% | +0.007% | +0.065% | +0.037% | -0.009% |
-//! | 512 | +0.009% | -0.006% | +0.009% | -0.017% | +0.037% | -0.008% |
-//! | 1024 | +0.038% | -0.012% | +0.009% | +0.042% | +0.037% | -0.011% |
+//! | 8 | -1.815% | -1.636% | +0.135% | -3.226% | -1.065% | +0.457% |
+//! | 16 | -0.163% | +0.041% | -0.056% | +0.143% | -0.273% | +0.003% |
+//! | 32 | -0.467% | +0.117% | -0.004% | -1.009% | -0.039% | +0.016% |
+//! | 64 | +0.024% | -0.006% | -0.002% | -0.041% | +0.031% | -0.021% |
+//! | 128 | +0.149% | -0.037% | +0.011% | +0.296% | +0.040% | -0.005% |
+//! | 256 | +0.037% | -0.009% | +0.007% | +0.065% | +0.037% | -0.009% |
+//! | 512 | +0.009% | -0.002% | +0.009% | -0.017% | +0.037% | -0.008% |
+//! | 1024 | +0.038% | -0.010% | +0.009% | +0.042% | +0.037% | -0.011% |
 //!
-//! (Test profile, plates 20 x 20 sender elements, discs equal-area 24-gons. Beyond res ~256 the
-//! rest is the midpoint rule over the sender, ~0.01-0.04%, not the pixels. Jitter smooths the
-//! low-res zig-zag of the parallel case, 8 -> 32: -2.5/-0.16/-0.47% become -1.1/-0.27/-0.04%.)
+//! (Release profile, with the snapped integer rasteriser; plates 20 x 20 sender elements, discs
+//! equal-area 24-gons. Beyond res ~256 the rest is the midpoint rule over the sender,
+//! ~0.01-0.04%, not the pixels. Jitter smooths the low-res zig-zag of the parallel case,
+//! 8 -> 32: -1.8/-0.16/-0.47% become -1.1/-0.27/-0.04%. Against the earlier f64 scanline
+//! rasteriser only res <= 32 and the perpendicular case moved, where pixel centres lie exactly
+//! on projected edges of this axis-aligned geometry and the tie is now decided exactly.)
 //!
 //! # Remedy
 //!
@@ -525,8 +528,8 @@ impl Hemicube {
         }
     }
 
-    /// Snapped pixel coordinates (pixel (c, r) covers [c, c+1) x [r, r+1) in units of
-    /// 1/`SUB`) of a point in face `f`'s coordinates, clamped a little outside the face so
+    /// Snapped pixel coordinates (pixel (c, r) covers [c, c+1) x [r, r+1), in units of
+    /// 1/`SUB` pixel, to the nearest) of a point in face `f`'s coordinates, clamped a little outside the face so
     /// that rounding in the clipper cannot overflow anything.
     #[inline]
     fn snap(&self, f: usize, p: DVec3) -> (i64, i64) {
@@ -537,7 +540,9 @@ impl Hemicube {
         let inv = 1.0 / d;
         let x = ((p.x * inv + 1.0) * half).clamp(-1.0, res as f64 + 1.0);
         let y = (p.y * inv * half + oy).clamp(-1.0, rows as f64 + 1.0);
-        ((x * SUB_F) as i64, (y * SUB_F) as i64)
+        // To the nearest step (truncating `v + 1/2`, which rounds for v >= -1/2; below that
+        // it stays monotone, and no pixel centre is there).
+        ((x * SUB_F + 0.5) as i64, (y * SUB_F + 0.5) as i64)
     }
 
     fn walk(&self, ctx: &mut Ctx) {
