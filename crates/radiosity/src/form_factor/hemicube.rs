@@ -184,7 +184,8 @@ pub struct RowStats {
     pub culled_frustum: u64,
     /// (element, face) pairs clipped and rasterised.
     pub polygons_rasterised: u64,
-    /// Pixel depth tests.
+    /// Pixel depth tests: the pixels in the bounding boxes of the rasterised polygons (each
+    /// gets a depth test, masked to nothing outside the polygon).
     pub pixels_tested: u64,
 }
 
@@ -1014,11 +1015,11 @@ fn first_edges<const N: usize, const M: usize>(edges: &[Edge; N]) -> [Edge; M] {
     std::array::from_fn(|k| edges[k])
 }
 
-/// Depth-tests every pixel of the box whose centre is inside all `edges`; returns how many.
+/// Depth-tests every pixel of the box whose centre is inside all `edges` (a masked write for
+/// every pixel of the box); returns the box's pixel count.
 #[inline]
 fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
     let mut wrow = edges.map(|e| e.w);
-    let mut tested = 0u64;
     let first = s.d0 + s.c0 as f64 * s.dc;
     for r in s.r0..s.r1 {
         let row = &mut buf[s.base + r * s.res + s.c0..s.base + r * s.res + s.c1];
@@ -1035,7 +1036,6 @@ fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u
             let invd = (depth as f32).max(f32::MIN_POSITIVE);
             let k = (((invd.to_bits() as u64) << 32) | s.key as u64) & inside;
             *slot = (*slot).max(k);
-            tested += inside & 1;
             depth += s.dc;
             for (e, ed) in w.iter_mut().zip(edges) {
                 *e += ed.step_x;
@@ -1045,7 +1045,7 @@ fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u
             *e += ed.step_y;
         }
     }
-    tested
+    ((s.r1 - s.r0) * (s.c1 - s.c0)) as u64
 }
 
 /// What the element loop of one hemicube works with.
