@@ -61,7 +61,7 @@
 //! face frusta are tested against its box; a node is skipped when it is entirely behind the
 //! base plane of i or outside all five frusta. Since the vertex pass made the per-element
 //! test cheap, the walk costs more than it saves on the Cornell box (10k elements, res 128:
-//! 13.0 vs 11.6 M instructions per row, callgrind), hence the default. There is no occlusion
+//! 12.2 vs 10.8 M instructions per row, callgrind), hence the default. There is no occlusion
 //! (hierarchical z) culling. Measurements are in `bench/HEMICUBE.md`.
 //!
 //! # Parameters
@@ -76,10 +76,10 @@
 //! Per row: one pass over the mesh vertices (transform, classify, snap), a few dozen
 //! operations per element to cull it or gather its snapped vertices, a small setup per
 //! polygon (bounding box, orientation, edge functions), a few integer operations per pixel
-//! centre of its bounding box and a depth write per covered pixel, and `3 res^2` pixel reads
-//! to gather the row and clear the buffer. Cornell box, 10k elements, res 128: about 11.6 M
-//! instructions per row (was 20 M with the f64 scanline rasteriser and per-element
-//! transforms), 19% of the polygons have no pixel centre in their box and most of the others
+//! centre of its bounding box (each gets a masked depth write, no branch), and `3 res^2`
+//! pixel reads to gather the row and clear the buffer. Cornell box, 10k elements, res 128:
+//! about 10.8 M instructions per row (was 19.4-20.4 M with the f64 scanline rasteriser and
+//! per-element transforms; 0.75 vs 1.86 ms per row on one core), 19% of the polygons have no pixel centre in their box and most of the others
 //! a box of 2 x 2 to 4 x 4. A column ([`FormFactorMethod::column`]) is the row scaled by
 //! stored inverse areas. Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128)
 //! plus 10 bytes per mesh vertex, and the mesh copy.
