@@ -147,7 +147,7 @@ impl<'a> Southwell<'a> {
     /// `k` shots at once: the `k` elements with the most unshot power shoot the unshot
     /// radiosity they hold now; their columns are computed in parallel (what makes shooting
     /// with on-demand hemicubes use every core), then applied together in one pass over the
-    /// elements, which also sums the powers and picks the next batch. Energy they receive
+    /// elements (in parallel chunks), which also sums the powers and picks the next batch. Energy they receive
     /// from each other in the batch stays unshot for later. `k = 1` is [`Self::shoot`].
     pub fn shoot_batch(&mut self, k: usize) -> Result<()> {
         use rayon::prelude::*;
@@ -190,21 +190,43 @@ impl<'a> Southwell<'a> {
         }
         let columns = &self.columns[..k];
         let keep = self.top.len().max(k);
+        // The pass runs in fixed chunks on the pool (the same sums for any thread count);
+        // the chunks' sums and top lists are merged in order.
+        let parts: Vec<(f64, f64, Vec<(f64, usize)>)> = self
+            .b
+            .par_chunks_mut(APPLY_CHUNK)
+            .zip(self.unshot.par_chunks_mut(APPLY_CHUNK))
+            .enumerate()
+            .map(|(ci, (bc, uc))| {
+                let start = ci * APPLY_CHUNK;
+                let mut top = Vec::with_capacity(keep);
+                let (mut unshot_power, mut power) = (0.0, 0.0);
+                for (o, (b, u)) in bc.iter_mut().zip(uc.iter_mut()).enumerate() {
+                    let i = start + o;
+                    let mut got = DVec3::ZERO;
+                    for (c, s) in columns.iter().zip(&shot) {
+                        got += c[i] as f64 * *s;
+                    }
+                    let d = sys.rho[i] * got;
+                    *b += d;
+                    *u += d;
+                    let p = sys.area[i] * l1(*u);
+                    unshot_power += p;
+                    power += sys.area[i] * l1(*b);
+                    push_top(&mut top, keep, p, i);
+                }
+                (unshot_power, power, top)
+            })
+            .collect();
         let mut top = std::mem::take(&mut self.top);
         top.clear();
         let (mut unshot_power, mut power) = (0.0, 0.0);
-        for i in 0..n {
-            let mut got = DVec3::ZERO;
-            for (c, s) in columns.iter().zip(&shot) {
-                got += c[i] as f64 * *s;
+        for (u, p, t) in parts {
+            unshot_power += u;
+            power += p;
+            for (q, i) in t {
+                push_top(&mut top, keep, q, i);
             }
-            let d = sys.rho[i] * got;
-            self.b[i] += d;
-            self.unshot[i] += d;
-            let p = sys.area[i] * l1(self.unshot[i]);
-            unshot_power += p;
-            power += sys.area[i] * l1(self.b[i]);
-            push_top(&mut top, keep, p, i);
         }
         self.next = top[0].1;
         self.top = top;
@@ -276,6 +298,9 @@ impl<'a> Southwell<'a> {
         unshot / self.total_area / (DVec3::ONE - self.rho_avg)
     }
 }
+
+/// Elements per task of the batch pass (fixed, so that the sums do not depend on the pool).
+const APPLY_CHUNK: usize = 4096;
 
 /// Keeps `top` the (at most) `k` largest `(p, i)` seen, largest first; ties keep the earlier.
 #[inline]
