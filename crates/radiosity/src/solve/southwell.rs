@@ -192,7 +192,7 @@ impl<'a> Southwell<'a> {
         let keep = self.top.len().max(k);
         // The pass runs in fixed chunks on the pool (the same sums for any thread count);
         // the chunks' sums and top lists are merged in order.
-        let parts: Vec<(f64, f64, Vec<(f64, usize)>)> = self
+        let parts: Vec<ChunkSums> = self
             .b
             .par_chunks_mut(APPLY_CHUNK)
             .zip(self.unshot.par_chunks_mut(APPLY_CHUNK))
@@ -301,6 +301,9 @@ impl<'a> Southwell<'a> {
 
 /// Elements per task of the batch pass (fixed, so that the sums do not depend on the pool).
 const APPLY_CHUNK: usize = 4096;
+
+/// One chunk of the batch pass: unshot power, power, and its top list.
+type ChunkSums = (f64, f64, Vec<(f64, usize)>);
 
 /// Keeps `top` the (at most) `k` largest `(p, i)` seen, largest first; ties keep the earlier.
 #[inline]
