@@ -25,39 +25,64 @@
 //! # Rasteriser
 //!
 //! A CPU rasteriser of our own, not a GPU: the library must run where there is no GPU, the
-//! coverage rule must be exact and documented (a pixel belongs to a polygon iff its centre is
-//! inside, half-open on shared edges so neighbours never both win a pixel, depth = exact
-//! plane depth at the pixel centre, not an interpolated z), and each worker thread keeps its
-//! own buffer (one `u64` per pixel: depth bits above, element id below, so a single integer
-//! `max` is the depth test). Polygons are clipped homogeneously in 3-D against the face's
-//! frustum planes (`|x| <= d`, `|y| <= d`, and `y >= 0` on a side face, with `d` the depth
-//! along the face axis) plus a near plane before the perspective divide, so elements that
-//! cross the base plane or pass beside the eye project correctly. Rows are independent, so
+//! coverage rule must be exact and documented, and each worker thread keeps its own buffer
+//! (one `u64` per pixel: depth bits above, element id below, so a single integer `max` is
+//! the depth test).
+//!
+//! Coverage rule: a pixel belongs to a polygon iff its centre is inside the polygon whose
+//! projected vertices are snapped to the nearest 1/65536 pixel; a centre exactly on an edge belongs to
+//! the polygon on the edge's right (+x) side, or below it (+y) for a horizontal edge (the
+//! half-open rule of a scanline walk `y0 <= yc < y1`, `xl <= xc < xr`), so two polygons
+//! that share an edge never both win a pixel and leave no gap. The test is exact: integer
+//! edge functions (`i64`) on the snapped coordinates, stepped across the polygon's bounding
+//! box of pixel centres. A corner that snapping leaves bent the wrong way (or doubled) is
+//! dropped first, so a nearly straight corner cannot cut a wedge out of the polygon. Depth is
+//! the plane depth `1/d` at the pixel centre (linear in the pixel indices, computed in `f64`,
+//! stored as `f32`), not an interpolated z.
+//!
+//! Every mesh vertex is transformed into the hemicube's frame once per hemicube (vertices
+//! are shared by about four elements), classified by the face frusta that hold it, and
+//! snapped on the first of them. An element whose vertices all lie in one face's closed
+//! frustum (most of them) is rasterised on that face from those snapped vertices, with no
+//! clipping (on any other face it could only reach the shared border line, which holds no
+//! pixel centre). The others are clipped in 3-D against each face's frustum planes
+//! (`|x| <= d`, `|y| <= d`, and `y >= 0` on a side face, with `d` the depth along the face
+//! axis) plus a near plane before the perspective divide, so elements that cross the base
+//! plane or pass beside the eye project correctly. Rows are independent, so
 //! [`FormFactorMethod::matrix`] runs them in parallel (rayon); one hemicube allocates nothing
-//! (the pixel buffer is thread local and reused).
+//! (pixel buffer and vertex codes are thread local and reused).
 //!
 //! # Culling
 //!
-//! A bounding-volume hierarchy over the element bounds (our own binary tree, median split,
-//! leaves of up to 4 elements) is walked once per hemicube. For every node the 13 half-spaces
-//! that bound the five face frusta are tested against its box; a node is skipped when it is
-//! entirely behind the base plane of i or outside all five frusta, and each element then goes
-//! only to the faces whose frustum it may touch (per-vertex outcodes; clipping only against
-//! the planes some vertex is outside of). There is no occlusion (hierarchical z) culling.
-//! Savings measured on the Cornell box and on an occluder grid are in `bench/HEMICUBE.md`.
+//! Default [`Culling::None`]: every element is tested, from the codes of its vertices
+//! (behind the base plane: no vertex above it; in the plane of i: skipped). [`Culling::Bvh`]
+//! walks a bounding-volume hierarchy over the element bounds (our own binary tree, median
+//! split, leaves of up to 4 elements): for every node the 13 half-spaces that bound the five
+//! face frusta are tested against its box; a node is skipped when it is entirely behind the
+//! base plane of i or outside all five frusta. Since the vertex pass made the per-element
+//! test cheap, the walk costs more than it saves on the Cornell box (10k elements, res 128:
+//! 12.2 vs 10.8 M instructions per row, callgrind), hence the default. There is no occlusion
+//! (hierarchical z) culling. Measurements are in `bench/HEMICUBE.md`.
 //!
 //! # Parameters
 //!
 //! [`HemicubeParams`]: `res` (even, 2..=4096, default 128), `jitter` (default `None`: every
 //! hemicube has the same orientation about the normal; `Some(seed)` rotates the hemicube of
-//! each element by a pseudo-random angle, see below), `culling` (default [`Culling::Bvh`];
-//! [`Culling::None`] tests every element, for measurements).
+//! each element by a pseudo-random angle, see below), `culling` (default [`Culling::None`];
+//! [`Culling::Bvh`] walks the tree).
 //!
 //! # Cost
 //!
-//! Per row: a tree walk (about the elements in the hemisphere), one projection per element
-//! and face it touches, one write per covered pixel, `3 res^2` pixel reads to gather the row.
-//! Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128) plus the mesh copy.
+//! Per row: one pass over the mesh vertices (transform, classify, snap), a few dozen
+//! operations per element to cull it or gather its snapped vertices, a small setup per
+//! polygon (bounding box, orientation, edge functions), a few integer operations per pixel
+//! centre of its bounding box (each gets a masked depth write, no branch), and `3 res^2`
+//! pixel reads to gather the row and clear the buffer. Cornell box, 10k elements, res 128:
+//! about 10.8 M instructions per row (was 19.4-20.4 M with the f64 scanline rasteriser and
+//! per-element transforms; 0.75 vs 1.86 ms per row on one core), 19% of the polygons have no pixel centre in their box and most of the others
+//! a box of 2 x 2 to 4 x 4. A column ([`FormFactorMethod::column`]) is the row scaled by
+//! stored inverse areas. Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128)
+//! plus 10 bytes per mesh vertex, and the mesh copy.
 //!
 //! # Errors (limits), measured
 //!
@@ -78,18 +103,21 @@
 //!
 //! | res | parallel | perpendicular | discs | occluded | parallel jitter | perp. jitter |
 //! |-----|----------|---------------|-------|----------|-----------------|--------------|
-//! | 8 | -2.471% | -1.585% | +0.135% | -4.349% | -1.065% | +0.457% |
-//! | 16 | -0.163% | -0.079% | -0.056% | +0.143% | -0.273% | +0.003% |
-//! | 32 | -0.467% | +0.039% | -0.003% | -1.009% | -0.039% | +0.016% |
-//! | 64 | +0.024% | -0.032% | -0.002% | -0.041% | +0.031% | -0.021% |
-//! | 128 | +0.149% | -0.048% | +0.011% | +0.296% | +0.040% | -0.005% |
-//! | 256 | +0.037% | -0.016% | +0.007% | +0.065% | +0.037% | -0.009% |
-//! | 512 | +0.009% | -0.006% | +0.009% | -0.017% | +0.037% | -0.008% |
-//! | 1024 | +0.038% | -0.012% | +0.009% | +0.042% | +0.037% | -0.011% |
+//! | 8 | -1.815% | -1.636% | +0.135% | -3.226% | -1.065% | +0.457% |
+//! | 16 | -0.163% | +0.041% | -0.056% | +0.143% | -0.273% | +0.003% |
+//! | 32 | -0.467% | +0.117% | -0.004% | -1.009% | -0.039% | +0.016% |
+//! | 64 | +0.024% | -0.006% | -0.002% | -0.041% | +0.031% | -0.021% |
+//! | 128 | +0.149% | -0.037% | +0.011% | +0.296% | +0.040% | -0.005% |
+//! | 256 | +0.037% | -0.009% | +0.007% | +0.065% | +0.037% | -0.009% |
+//! | 512 | +0.009% | -0.002% | +0.009% | -0.017% | +0.037% | -0.008% |
+//! | 1024 | +0.038% | -0.010% | +0.009% | +0.042% | +0.037% | -0.011% |
 //!
-//! (Test profile, plates 20 x 20 sender elements, discs equal-area 24-gons. Beyond res ~256 the
-//! rest is the midpoint rule over the sender, ~0.01-0.04%, not the pixels. Jitter smooths the
-//! low-res zig-zag of the parallel case, 8 -> 32: -2.5/-0.16/-0.47% become -1.1/-0.27/-0.04%.)
+//! (Release profile, with the snapped integer rasteriser; plates 20 x 20 sender elements, discs
+//! equal-area 24-gons. Beyond res ~256 the rest is the midpoint rule over the sender,
+//! ~0.01-0.04%, not the pixels. Jitter smooths the low-res zig-zag of the parallel case,
+//! 8 -> 32: -1.8/-0.16/-0.47% become -1.1/-0.27/-0.04%. Against the earlier f64 scanline
+//! rasteriser only res <= 32 and the perpendicular case moved, where pixel centres lie exactly
+//! on projected edges of this axis-aligned geometry and the tie is now decided exactly.)
 //!
 //! # Remedy
 //!
@@ -109,11 +137,13 @@ use std::f64::consts::PI;
 /// How the hemicube skips elements that cannot be seen.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Culling {
-    /// Test every element (base plane and frusta per element): the reference for measurements.
+    /// Test every element (base plane and frusta per element, from the per-vertex codes of
+    /// one pass over the mesh vertices). The default: measured faster than [`Culling::Bvh`]
+    /// on the Cornell box (see the module header).
+    #[default]
     None,
     /// Walk a bounding-volume hierarchy, skipping whole subtrees behind the base plane or
     /// outside all five face frusta.
-    #[default]
     Bvh,
 }
 
@@ -134,7 +164,7 @@ impl Default for HemicubeParams {
         HemicubeParams {
             res: 128,
             jitter: None,
-            culling: Culling::Bvh,
+            culling: Culling::None,
         }
     }
 }
@@ -154,7 +184,8 @@ pub struct RowStats {
     pub culled_frustum: u64,
     /// (element, face) pairs clipped and rasterised.
     pub polygons_rasterised: u64,
-    /// Pixel depth tests.
+    /// Pixel depth tests: the pixels in the bounding boxes of the rasterised polygons (each
+    /// gets a depth test, masked to nothing outside the polygon).
     pub pixels_tested: u64,
 }
 
@@ -173,12 +204,21 @@ impl std::ops::AddAssign for RowStats {
 /// One element as the rasteriser stores it (in tree order).
 #[derive(Clone, Copy, Debug)]
 struct Elem {
-    v: [DVec3; 4],
+    /// Indices into the hemicube's vertex array (the mesh's shared vertices).
+    vi: [u32; 4],
     len: u32,
     id: u32,
     normal: DVec3,
     /// `normal . v[0]`.
     offset: f64,
+}
+
+impl Elem {
+    fn vertices<'a>(&'a self, pos: &'a [DVec3]) -> impl Iterator<Item = DVec3> + 'a {
+        self.vi[..self.len as usize]
+            .iter()
+            .map(move |&k| pos[k as usize])
+    }
 }
 
 /// A tree node: a box (centre, half extent) and either a leaf range or a right child.
@@ -202,9 +242,13 @@ pub struct Hemicube {
     params: HemicubeParams,
     n: usize,
     area: Vec<f64>,
+    /// `1 / area` (0 for a degenerate element), for columns.
+    inv_area: Vec<f64>,
     centroid: Vec<DVec3>,
     normal: Vec<DVec3>,
     elems: Vec<Elem>,
+    /// The mesh's vertices (elements index them).
+    positions: Vec<DVec3>,
     nodes: Vec<Node>,
     /// Normalised deltas: top `res^2`, then sides +x, -x, +y, -y, `res^2/2` each.
     delta: Vec<f32>,
@@ -276,9 +320,26 @@ fn to_face(f: usize, p: DVec3) -> DVec3 {
     }
 }
 
-// Pixel buffer of one worker thread, reused from row to row.
+/// Scratch of one worker thread, reused from row to row.
+#[derive(Default)]
+struct Scratch {
+    /// The item buffer: top face, then the four side faces.
+    pixels: Vec<u64>,
+    /// Per mesh vertex, for the current hemicube: [`VertexCode`] bits.
+    code: Vec<u16>,
+    /// Per mesh vertex: its snapped pixel coordinates on the face in bits 8-10 of its code.
+    xy: Vec<[i32; 2]>,
+}
+
+// Bits of a vertex code: 0-4 the faces whose closed frustum holds the vertex (as in
+// `inside_faces`), `UP` when it is above the base plane (z > 0), and in bits 8-10 the face
+// its `xy` was snapped on (`NO_FACE`: none).
+const UP: u16 = 1 << 5;
+const FACE_SHIFT: u16 = 8;
+const NO_FACE: u16 = 7;
+
 thread_local! {
-    static PIXELS: RefCell<Vec<u64>> = const { RefCell::new(Vec::new()) };
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
 }
 
 fn splitmix64(mut z: u64) -> u64 {
@@ -322,8 +383,12 @@ impl Hemicube {
             .map(|e| {
                 let p = mesh.polygon(ElementId::from(e));
                 let normal = mesh.normal[e];
+                let mut vi = mesh.elements[e];
+                if p.len == 3 {
+                    vi[3] = vi[0];
+                }
                 Elem {
-                    v: p.v,
+                    vi,
                     len: p.len as u32,
                     id: e as u32,
                     normal,
@@ -333,7 +398,7 @@ impl Hemicube {
             .collect();
         let mut nodes = Vec::with_capacity(2 * n / LEAF_SIZE + 2);
         if n > 0 {
-            build(&mut elems, 0, n, &mut nodes);
+            build(&mut elems, &mesh.positions, 0, n, &mut nodes);
         }
         let (lo, hi) = mesh.positions.iter().fold(
             (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
@@ -344,9 +409,15 @@ impl Hemicube {
             params,
             n,
             area: mesh.area.clone(),
+            inv_area: mesh
+                .area
+                .iter()
+                .map(|&a| if a > 0.0 { 1.0 / a } else { 0.0 })
+                .collect(),
             centroid: mesh.centroid.clone(),
             normal: mesh.normal.clone(),
             elems,
+            positions: mesh.positions.clone(),
             nodes,
             delta,
             raw_sum,
@@ -396,25 +467,34 @@ impl Hemicube {
             n: n_i,
         };
         let res = self.params.res;
-        PIXELS.with(|cell| {
-            let mut buf = cell.borrow_mut();
-            if buf.len() != 3 * res * res {
-                *buf = vec![0u64; 3 * res * res];
+        SCRATCH.with(|cell| {
+            let mut scratch = cell.borrow_mut();
+            let Scratch { pixels, code, xy } = &mut *scratch;
+            if pixels.len() != 3 * res * res {
+                *pixels = vec![0u64; 3 * res * res];
             }
-            let buf = &mut buf[..];
+            self.project_vertices(&frame, code, xy);
+            let mut ctx = Ctx {
+                fr: &frame,
+                skip: ii,
+                buf: &mut pixels[..],
+                code,
+                xy,
+                stats: &mut stats,
+            };
             match self.params.culling {
-                Culling::Bvh => self.walk(&frame, ii, buf, &mut stats),
+                Culling::Bvh => self.walk(&mut ctx),
                 Culling::None => {
                     for e in 0..self.elems.len() {
-                        self.element(&frame, e, ii, (1 << FACES) - 1, buf, &mut stats);
+                        self.element(&mut ctx, e, (1 << FACES) - 1);
                     }
                 }
             }
-            for (p, key) in buf.iter_mut().enumerate() {
+            for (key, &d) in pixels.iter_mut().zip(&self.delta) {
                 if *key != 0 {
                     let id = *key as u32;
                     if id & BACK == 0 {
-                        out[id as usize] += self.delta[p];
+                        out[id as usize] += d;
                     }
                     *key = 0;
                 }
@@ -423,10 +503,54 @@ impl Hemicube {
         stats
     }
 
-    fn walk(&self, fr: &Frame, skip: usize, buf: &mut [u64], stats: &mut RowStats) {
+    /// Every mesh vertex in the hemicube's frame, once per hemicube: its code and, when some
+    /// face frustum holds it, its snapped coordinates on the first such face.
+    fn project_vertices(&self, fr: &Frame, code: &mut Vec<u16>, xy: &mut Vec<[i32; 2]>) {
+        let nv = self.positions.len();
+        code.resize(nv, 0);
+        xy.resize(nv, [0, 0]);
+        for ((q, c), s) in self
+            .positions
+            .iter()
+            .zip(code.iter_mut())
+            .zip(xy.iter_mut())
+        {
+            let p = local(fr, *q);
+            let inside = inside_faces(p) as u16;
+            let up = if p.z > 0.0 { UP } else { 0 };
+            if inside != 0 {
+                let f = inside.trailing_zeros() as usize;
+                let (x, y) = self.snap(f, to_face(f, p));
+                *s = [x as i32, y as i32];
+                *c = inside | up | (f as u16) << FACE_SHIFT;
+            } else {
+                *c = up | NO_FACE << FACE_SHIFT;
+            }
+        }
+    }
+
+    /// Snapped pixel coordinates (pixel (c, r) covers [c, c+1) x [r, r+1), in units of
+    /// 1/`SUB` pixel, to the nearest) of a point in face `f`'s coordinates, clamped a little outside the face so
+    /// that rounding in the clipper cannot overflow anything.
+    #[inline]
+    fn snap(&self, f: usize, p: DVec3) -> (i64, i64) {
+        let res = self.params.res;
+        let half = (res / 2) as f64;
+        let (rows, oy) = if f == 0 { (res, half) } else { (res / 2, 0.0) };
+        let d = p.z.max(f64::MIN_POSITIVE);
+        let inv = 1.0 / d;
+        let x = ((p.x * inv + 1.0) * half).clamp(-1.0, res as f64 + 1.0);
+        let y = (p.y * inv * half + oy).clamp(-1.0, rows as f64 + 1.0);
+        // To the nearest step (truncating `v + 1/2`, which rounds for v >= -1/2; below that
+        // it stays monotone, and no pixel centre is there).
+        ((x * SUB_F + 0.5) as i64, (y * SUB_F + 0.5) as i64)
+    }
+
+    fn walk(&self, ctx: &mut Ctx) {
         if self.nodes.is_empty() {
             return;
         }
+        let fr = ctx.fr;
         let dirs = [
             fr.n,
             fr.n - fr.u,
@@ -443,7 +567,7 @@ impl Hemicube {
             top -= 1;
             let idx = stack[top] as usize;
             let node = self.nodes[idx];
-            stats.nodes_visited += 1;
+            ctx.stats.nodes_visited += 1;
             let rel = node.centre - fr.c;
             let mut lo = [0.0; 7];
             let mut hi = [0.0; 7];
@@ -480,13 +604,13 @@ impl Hemicube {
                 }
             }
             if out & Z != 0 || mask == 0 {
-                stats.nodes_culled += 1;
+                ctx.stats.nodes_culled += 1;
                 continue;
             }
             if node.count > 0 {
                 let s = node.start as usize;
                 for e in s..s + node.count as usize {
-                    self.element(fr, e, skip, mask, buf, stats);
+                    self.element(ctx, e, mask);
                 }
             } else if top + 2 <= stack.len() {
                 stack[top] = node.start;
@@ -496,39 +620,26 @@ impl Hemicube {
         }
     }
 
-    /// Projects element `e` (tree order) onto the faces in `mask` of the hemicube `fr`.
-    fn element(
-        &self,
-        fr: &Frame,
-        e: usize,
-        skip: usize,
-        mask: u8,
-        buf: &mut [u64],
-        stats: &mut RowStats,
-    ) {
+    /// Projects element `e` (tree order) onto the faces in `mask` of the hemicube.
+    fn element(&self, ctx: &mut Ctx, e: usize, mask: u8) {
         let el = &self.elems[e];
-        if el.id as usize == skip {
+        if el.id as usize == ctx.skip {
             return;
         }
-        stats.elements_tested += 1;
+        ctx.stats.elements_tested += 1;
         let len = el.len as usize;
-        let mut loc = [DVec3::ZERO; 4];
-        let mut and_out = u16::MAX;
-        let mut or_out = 0u16;
-        let mut zmax = f64::NEG_INFINITY;
-        for k in 0..len {
-            let d = el.v[k] - fr.c;
-            let p = DVec3::new(fr.u.dot(d), fr.v.dot(d), fr.n.dot(d));
-            let code = outcode(p.x, p.y, p.z);
-            and_out &= code;
-            or_out |= code;
-            zmax = zmax.max(p.z);
-            loc[k] = p;
+        let vi = &el.vi[..len];
+        let (mut all, mut any) = (u16::MAX, 0u16);
+        for &k in vi {
+            let c = ctx.code[k as usize];
+            all &= c;
+            any |= c;
         }
+        let fr = ctx.fr;
         // Distance of the centroid from the element's plane: > 0 when it faces the centroid.
         let h = el.offset - el.normal.dot(fr.c);
-        if zmax <= 0.0 || h.abs() <= self.plane_eps {
-            stats.culled_behind += 1;
+        if any & UP == 0 || h.abs() <= self.plane_eps {
+            ctx.stats.culled_behind += 1;
             return;
         }
         let key_id = if h < 0.0 { el.id } else { el.id | BACK };
@@ -537,13 +648,48 @@ impl Hemicube {
             fr.v.dot(el.normal),
             fr.n.dot(el.normal),
         );
-        let mut any = false;
+        // Fast path (most elements): every vertex lies in the closed frustum of one face, so
+        // the element needs no clipping and touches no other face (on any other face it could
+        // only reach the shared border line, which holds no pixel centre).
+        let one = all as u8 & mask & ((1 << FACES) - 1);
+        if one != 0 {
+            let f = one.trailing_zeros() as usize;
+            ctx.stats.polygons_rasterised += 1;
+            let mut px = [0i64; 4];
+            let mut py = [0i64; 4];
+            if (all >> FACE_SHIFT) & 7 == f as u16 && (any >> FACE_SHIFT) & 7 == f as u16 {
+                // Every vertex was snapped on this face already.
+                for (k, &v) in vi.iter().enumerate() {
+                    let [x, y] = ctx.xy[v as usize];
+                    px[k] = x as i64;
+                    py[k] = y as i64;
+                }
+            } else {
+                for (k, p) in el.vertices(&self.positions).enumerate() {
+                    (px[k], py[k]) = self.snap(f, to_face(f, local(fr, p)));
+                }
+            }
+            let nf = to_face(f, nl);
+            ctx.stats.pixels_tested += self.raster_small(f, px, py, len, nf, h, key_id, ctx.buf);
+            return;
+        }
+        let mut loc = [DVec3::ZERO; 4];
+        let mut and_out = u16::MAX;
+        let mut or_out = 0u16;
+        for (k, p) in el.vertices(&self.positions).enumerate() {
+            let p = local(fr, p);
+            let code = outcode(p.x, p.y, p.z);
+            and_out &= code;
+            or_out |= code;
+            loc[k] = p;
+        }
+        let mut drawn = false;
         for f in 0..FACES {
             if mask & (1 << f) == 0 || and_out & FACE_PLANES[f] != 0 {
                 continue;
             }
-            any = true;
-            stats.polygons_rasterised += 1;
+            drawn = true;
+            ctx.stats.polygons_rasterised += 1;
             let mut poly = [DVec3::ZERO; 12];
             for k in 0..len {
                 poly[k] = to_face(f, loc[k]);
@@ -555,81 +701,369 @@ impl Hemicube {
                     continue;
                 }
             }
+            let mut px = [0i64; 12];
+            let mut py = [0i64; 12];
+            for k in 0..m {
+                (px[k], py[k]) = self.snap(f, poly[k]);
+            }
             let nf = to_face(f, nl);
-            stats.pixels_tested += self.raster(f, &poly[..m], nf, h, key_id, buf);
+            ctx.stats.pixels_tested += self.raster(f, &mut px, &mut py, m, nf, h, key_id, ctx.buf);
         }
-        if !any {
-            stats.culled_frustum += 1;
+        if !drawn {
+            ctx.stats.culled_frustum += 1;
         }
     }
 
-    /// Rasterises a clipped polygon (face coordinates) into face `f` of the buffer.
-    fn raster(
+    /// [`Self::raster`] for a triangle or quadrilateral, with less setup: orientation and
+    /// convexity from the edge vectors (a non-convex one goes to [`Self::raster`]).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn raster_small(
         &self,
         f: usize,
-        poly: &[DVec3],
+        px: [i64; 4],
+        py: [i64; 4],
+        m: usize,
         nf: DVec3,
         h: f64,
         key: u32,
         buf: &mut [u64],
     ) -> u64 {
         let res = self.params.res;
-        let half = (res / 2) as f64;
-        let (rows, oy, base) = if f == 0 {
-            (res, half, 0)
-        } else {
-            (res / 2, 0.0, res * res + (f - 1) * res * (res / 2))
+        let (rows, oy, base) = face_layout(f, res);
+        let Some((c0, c1, r0, r1)) = pixel_box(&px, &py, m, res, rows) else {
+            return 0;
         };
-        let mut sp = [(0.0f64, 0.0f64); 12];
-        let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (k, p) in poly.iter().enumerate() {
-            let d = p.z.max(f64::MIN_POSITIVE);
-            let x = (p.x / d + 1.0) * half;
-            let y = p.y / d * half + oy;
-            sp[k] = (x, y);
-            ymin = ymin.min(y);
-            ymax = ymax.max(y);
+        let mut dx = [0i64; 4];
+        let mut dy = [0i64; 4];
+        let mut area2 = 0i64;
+        for k in 0..m {
+            let j = if k + 1 == m { 0 } else { k + 1 };
+            dx[k] = px[j] - px[k];
+            dy[k] = py[j] - py[k];
+            area2 += px[k] * dy[k] - py[k] * dx[k];
         }
-        let m = poly.len();
-        let r0 = ((ymin - 0.5).ceil().max(0.0)) as usize;
-        let r1 = ((ymax - 0.5).ceil().min(rows as f64)).max(0.0) as usize;
-        let inv_h = 1.0 / h;
-        let step = 1.0 / half;
-        let mut tested = 0u64;
-        for r in r0..r1 {
-            let yc = r as f64 + 0.5;
-            let (mut xl, mut xr) = (f64::INFINITY, f64::NEG_INFINITY);
+        if area2 == 0 {
+            return 0;
+        }
+        // Counter-clockwise: taking every edge backwards negates its function, so a
+        // clockwise polygon only needs its edge vectors negated (each still passes through
+        // its start point).
+        if area2 < 0 {
             for k in 0..m {
-                let (mut a, mut b) = (sp[k], sp[(k + 1) % m]);
-                if a.1 > b.1 {
-                    std::mem::swap(&mut a, &mut b);
-                }
-                if a.1 <= yc && yc < b.1 {
-                    let x = a.0 + (yc - a.1) * (b.0 - a.0) / (b.1 - a.1);
-                    xl = xl.min(x);
-                    xr = xr.max(x);
-                }
+                dx[k] = -dx[k];
+                dy[k] = -dy[k];
             }
-            if xl >= xr {
-                continue;
-            }
-            let c0 = (xl - 0.5).ceil().max(0.0) as usize;
-            let c1 = ((xr - 0.5).ceil().min(res as f64)).max(0.0) as usize;
-            let t = (yc - oy) * step;
-            let row = base + r * res;
-            for c in c0..c1 {
-                let s = (c as f64 + 0.5) * step - 1.0;
-                let invd = ((nf.x * s + nf.y * t + nf.z) * inv_h) as f32;
-                let k = ((invd.max(f32::MIN_POSITIVE).to_bits() as u64) << 32) | key as u64;
-                let slot = &mut buf[row + c];
-                if k > *slot {
-                    *slot = k;
-                }
-            }
-            tested += c1.saturating_sub(c0) as u64;
         }
-        tested
+        // A triangle of non-zero area is convex; a quadrilateral must turn left at every
+        // corner, or it goes the careful way.
+        if m == 4 {
+            for k in 0..4 {
+                let a = (k + 3) & 3;
+                // Negating both edge vectors keeps the cross product: compare with the
+                // orientation instead.
+                let turn = dx[a] * dy[k] - dy[a] * dx[k];
+                if (area2 > 0 && turn <= 0) || (area2 < 0 && turn >= 0) {
+                    let (mut qx, mut qy) = ([0i64; 12], [0i64; 12]);
+                    qx[..4].copy_from_slice(&px);
+                    qy[..4].copy_from_slice(&py);
+                    return self.raster(f, &mut qx, &mut qy, 4, nf, h, key, buf);
+                }
+            }
+        }
+        let (cx0, cy0) = (c0 * SUB + SUB / 2, r0 * SUB + SUB / 2);
+        let mut edges = [Edge::ALWAYS; 4];
+        for k in 0..m {
+            edges[k] = Edge::new(dx[k], dy[k], px[k], py[k], cx0, cy0);
+        }
+        let span = RasterSpan::new((c0, c1, r0, r1), res, base, oy, nf, h, key);
+        fill(&edges, &span, buf)
     }
+
+    /// Rasterises a polygon of `m` vertices, snapped to 1/2^16 pixel (see [`Self::snap`]),
+    /// into face `f` of the buffer: integer edge functions over its bounding box; `nf` and
+    /// `h` give the depth plane. Returns the number of pixels depth-tested.
+    #[allow(clippy::too_many_arguments)]
+    fn raster<const N: usize>(
+        &self,
+        f: usize,
+        px: &mut [i64; N],
+        py: &mut [i64; N],
+        m: usize,
+        nf: DVec3,
+        h: f64,
+        key: u32,
+        buf: &mut [u64],
+    ) -> u64 {
+        let res = self.params.res;
+        let (rows, oy, base) = face_layout(f, res);
+        let Some((c0, c1, r0, r1)) = pixel_box(px, py, m, res, rows) else {
+            return 0;
+        };
+        // Orientation: twice the signed area (exact); counter-clockwise (x right, y down as
+        // rows go) from here on, so the interior is where every edge function is positive.
+        let mut area2 = 0i64;
+        for k in 0..m {
+            let j = if k + 1 == m { 0 } else { k + 1 };
+            area2 += px[k] * py[j] - px[j] * py[k];
+        }
+        if area2 == 0 {
+            return 0;
+        }
+        if area2 < 0 {
+            px[..m].reverse();
+            py[..m].reverse();
+        }
+        // Snapping (and the clipper's intersections) can leave a nearly straight corner bent
+        // the wrong way, or two vertices on one point; the half-plane of such a tiny edge
+        // would cut a wedge out of the polygon. Drop those vertices until it is convex (this
+        // only moves the border by the rounding).
+        let m = convexify(px, py, m);
+        if m < 3 {
+            return 0;
+        }
+        let mut edges = [Edge::ALWAYS; N];
+        let (cx0, cy0) = (c0 * SUB + SUB / 2, r0 * SUB + SUB / 2);
+        for k in 0..m {
+            let j = if k + 1 == m { 0 } else { k + 1 };
+            let (dx, dy) = (px[j] - px[k], py[j] - py[k]);
+            edges[k] = Edge::new(dx, dy, px[k], py[k], cx0, cy0);
+        }
+        let span = RasterSpan::new((c0, c1, r0, r1), res, base, oy, nf, h, key);
+        // As few edges per pixel as the polygon has (padding costs as much as an edge).
+        if m <= 4 {
+            fill(&first_edges::<N, 4>(&edges), &span, buf)
+        } else if m <= 8 {
+            fill(&first_edges::<N, 8>(&edges), &span, buf)
+        } else {
+            fill(&edges, &span, buf)
+        }
+    }
+}
+
+/// Subpixel resolution of the snapped vertices: 2^16 steps per pixel. With `res <= 4096`
+/// coordinates stay below 2^29 and edge functions below 2^60.
+const SUB: i64 = 1 << 16;
+const SUB_F: f64 = SUB as f64;
+
+#[inline]
+fn floor_div(a: i64, b: i64) -> i64 {
+    a.div_euclid(b)
+}
+
+#[inline]
+fn ceil_div(a: i64, b: i64) -> i64 {
+    -(-a).div_euclid(b)
+}
+
+/// Removes the vertices of a counter-clockwise polygon (snapped coordinates) where it does not
+/// turn left (collinear, repeated or reflex corners) until none is left; returns the count.
+fn convexify<const N: usize>(px: &mut [i64; N], py: &mut [i64; N], mut m: usize) -> usize {
+    let mut k = 0usize;
+    let mut clean = 0usize; // corners checked in a row without a removal
+    while m >= 3 && clean < m {
+        let a = if k == 0 { m - 1 } else { k - 1 };
+        let b = if k + 1 == m { 0 } else { k + 1 };
+        let cross = (px[k] - px[a]) * (py[b] - py[k]) - (py[k] - py[a]) * (px[b] - px[k]);
+        if cross > 0 {
+            clean += 1;
+            k = b;
+        } else {
+            px.copy_within(k + 1..m, k);
+            py.copy_within(k + 1..m, k);
+            m -= 1;
+            clean = 0;
+            if k >= m {
+                k = 0;
+            }
+        }
+    }
+    m
+}
+
+/// Faces whose closed frustum holds the point (local x, y, z): the same tests as [`outcode`]
+/// (`a - b >= 0` is `a >= b` in IEEE arithmetic), without branches.
+#[inline]
+fn inside_faces(p: DVec3) -> u8 {
+    let (ax, ay) = (p.x.abs(), p.y.abs());
+    let up = p.z >= 0.0;
+    ((p.z >= ax) & (p.z >= ay)) as u8
+        | (((p.x >= ay) & (p.x >= p.z) & up) as u8) << 1
+        | (((-p.x >= ay) & (-p.x >= p.z) & up) as u8) << 2
+        | (((p.y >= ax) & (p.y >= p.z) & up) as u8) << 3
+        | (((-p.y >= ax) & (-p.y >= p.z) & up) as u8) << 4
+}
+
+/// One edge function over the pixel centres: `w` at the first centre of the box (minus 1 for
+/// an exclusive edge, so that `w >= 0` is the test), and its steps per column and row.
+#[derive(Clone, Copy, Debug)]
+struct Edge {
+    w: i64,
+    step_x: i64,
+    step_y: i64,
+}
+
+impl Edge {
+    /// The edge through (x, y) along (dx, dy) of a counter-clockwise polygon, its function at
+    /// the pixel centre (cx, cy), all in snapped units.
+    #[inline]
+    fn new(dx: i64, dy: i64, x: i64, y: i64, cx: i64, cy: i64) -> Edge {
+        // Half-open rule: a centre exactly on an edge belongs to the polygon when the
+        // interior lies to its right (+x, a left edge) or, for a horizontal edge, below it
+        // (+y, the top edge): what a scanline walk with `y0 <= yc < y1` and `xl <= xc < xr`
+        // gives, so neighbours that share an edge never both win a pixel.
+        let inclusive = dy < 0 || (dy == 0 && dx > 0);
+        let w = dx * (cy - y) - dy * (cx - x) - if inclusive { 0 } else { 1 };
+        Edge {
+            w,
+            step_x: -dy * SUB,
+            step_y: dx * SUB,
+        }
+    }
+
+    /// Padding: an edge every pixel is inside of.
+    const ALWAYS: Edge = Edge {
+        w: 0,
+        step_x: 0,
+        step_y: 0,
+    };
+}
+
+/// The box of pixel centres and the depth plane of one polygon.
+struct RasterSpan {
+    c0: usize,
+    c1: usize,
+    r0: usize,
+    r1: usize,
+    res: usize,
+    base: usize,
+    /// 1/d at the centre of pixel (c, r) of the face is `d0 + c dc + r dr`.
+    dc: f64,
+    dr: f64,
+    d0: f64,
+    key: u32,
+}
+
+impl RasterSpan {
+    /// The box `(c0, c1, r0, r1)` of face pixels and the depth plane: 1/d at the centre of
+    /// pixel (c, r), with s = (c + 1/2) step - 1 and t = (r + 1/2 - oy) step, is
+    /// (nf.x s + nf.y t + nf.z) / h, linear in c and r.
+    #[inline]
+    fn new(
+        (c0, c1, r0, r1): (i64, i64, i64, i64),
+        res: usize,
+        base: usize,
+        oy: f64,
+        nf: DVec3,
+        h: f64,
+        key: u32,
+    ) -> RasterSpan {
+        let step = 2.0 / res as f64;
+        let inv_h = 1.0 / h;
+        RasterSpan {
+            c0: c0 as usize,
+            c1: c1 as usize,
+            r0: r0 as usize,
+            r1: r1 as usize,
+            res,
+            base,
+            dc: nf.x * inv_h * step,
+            dr: nf.y * inv_h * step,
+            d0: (nf.x * (0.5 * step - 1.0) + nf.y * (0.5 - oy) * step + nf.z) * inv_h,
+            key,
+        }
+    }
+}
+
+/// Rows, row offset `oy` (in pixels, of the face's t = 0) and first buffer index of face `f`.
+#[inline]
+fn face_layout(f: usize, res: usize) -> (usize, f64, usize) {
+    if f == 0 {
+        (res, (res / 2) as f64, 0)
+    } else {
+        (res / 2, 0.0, res * res + (f - 1) * res * (res / 2))
+    }
+}
+
+/// The pixels whose centres lie in the bounding box of the first `m` snapped vertices, as
+/// `(c0, c1, r0, r1)` (half-open), or `None` when there are none.
+#[inline]
+fn pixel_box(
+    px: &[i64],
+    py: &[i64],
+    m: usize,
+    res: usize,
+    rows: usize,
+) -> Option<(i64, i64, i64, i64)> {
+    let (mut xmin, mut xmax, mut ymin, mut ymax) = (i64::MAX, i64::MIN, i64::MAX, i64::MIN);
+    for k in 0..m {
+        xmin = xmin.min(px[k]);
+        xmax = xmax.max(px[k]);
+        ymin = ymin.min(py[k]);
+        ymax = ymax.max(py[k]);
+    }
+    let c0 = ceil_div(xmin - SUB / 2, SUB).max(0);
+    let c1 = (floor_div(xmax - SUB / 2, SUB) + 1).min(res as i64);
+    let r0 = ceil_div(ymin - SUB / 2, SUB).max(0);
+    let r1 = (floor_div(ymax - SUB / 2, SUB) + 1).min(rows as i64);
+    (c0 < c1 && r0 < r1).then_some((c0, c1, r0, r1))
+}
+
+/// The first `M` of `N` edges (`M <= N`).
+#[inline]
+fn first_edges<const N: usize, const M: usize>(edges: &[Edge; N]) -> [Edge; M] {
+    std::array::from_fn(|k| edges[k])
+}
+
+/// Depth-tests every pixel of the box whose centre is inside all `edges` (a masked write for
+/// every pixel of the box); returns the box's pixel count.
+#[inline]
+fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
+    let mut wrow = edges.map(|e| e.w);
+    let first = s.d0 + s.c0 as f64 * s.dc;
+    for r in s.r0..s.r1 {
+        let row = &mut buf[s.base + r * s.res + s.c0..s.base + r * s.res + s.c1];
+        let mut w = wrow;
+        let mut depth = first + r as f64 * s.dr;
+        for slot in row.iter_mut() {
+            let mut all = 0i64;
+            for e in &w {
+                all |= *e;
+            }
+            // Without branches (a polygon border would mispredict twice per row): the key,
+            // or 0 outside, through the `max` depth test. 1/d at the pixel centre.
+            let inside = !((all >> 63) as u64);
+            let invd = (depth as f32).max(f32::MIN_POSITIVE);
+            let k = (((invd.to_bits() as u64) << 32) | s.key as u64) & inside;
+            *slot = (*slot).max(k);
+            depth += s.dc;
+            for (e, ed) in w.iter_mut().zip(edges) {
+                *e += ed.step_x;
+            }
+        }
+        for (e, ed) in wrow.iter_mut().zip(edges) {
+            *e += ed.step_y;
+        }
+    }
+    ((s.r1 - s.r0) * (s.c1 - s.c0)) as u64
+}
+
+/// What the element loop of one hemicube works with.
+struct Ctx<'a> {
+    fr: &'a Frame,
+    /// The sender (mesh index).
+    skip: usize,
+    buf: &'a mut [u64],
+    code: &'a [u16],
+    xy: &'a [[i32; 2]],
+    stats: &'a mut RowStats,
+}
+
+/// A point in the hemicube's local coordinates (x, y along the tangents, z along the normal).
+#[inline]
+fn local(fr: &Frame, q: DVec3) -> DVec3 {
+    let d = q - fr.c;
+    DVec3::new(fr.u.dot(d), fr.v.dot(d), fr.n.dot(d))
 }
 
 /// The hemicube's frame: centroid and axes.
@@ -720,15 +1154,15 @@ fn delta_table(res: usize) -> (Vec<f32>, f64) {
 }
 
 /// Builds the tree over `elems[lo..hi]` in pre-order; returns the node index.
-fn build(elems: &mut [Elem], lo: usize, hi: usize, nodes: &mut Vec<Node>) -> usize {
+fn build(elems: &mut [Elem], pos: &[DVec3], lo: usize, hi: usize, nodes: &mut Vec<Node>) -> usize {
     let (mut bmin, mut bmax) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     let (mut cmin, mut cmax) = (bmin, bmax);
     for el in &elems[lo..hi] {
         let mut c = DVec3::ZERO;
-        for p in &el.v[..el.len as usize] {
-            bmin = bmin.min(*p);
-            bmax = bmax.max(*p);
-            c += *p;
+        for p in el.vertices(pos) {
+            bmin = bmin.min(p);
+            bmax = bmax.max(p);
+            c += p;
         }
         c /= el.len as f64;
         cmin = cmin.min(c);
@@ -754,15 +1188,15 @@ fn build(elems: &mut [Elem], lo: usize, hi: usize, nodes: &mut Vec<Node>) -> usi
     };
     let key = |el: &Elem| {
         let mut c = 0.0;
-        for p in &el.v[..el.len as usize] {
+        for p in el.vertices(pos) {
             c += p[axis];
         }
         c / el.len as f64
     };
     let mid = (lo + hi) / 2;
     elems[lo..hi].select_nth_unstable_by(mid - lo, |a, b| key(a).total_cmp(&key(b)));
-    build(elems, lo, mid, nodes);
-    let right = build(elems, mid, hi, nodes);
+    build(elems, pos, lo, mid, nodes);
+    let right = build(elems, pos, mid, hi, nodes);
     nodes[idx].start = right as u32;
     nodes[idx].count = 0;
     idx
@@ -783,6 +1217,20 @@ impl FormFactorMethod for Hemicube {
 
     fn row(&self, i: ElementId, out: &mut [f32]) {
         self.row_stats(i, out);
+    }
+
+    /// Row j and reciprocity, `F_ij = A_j F_ji / A_i`, with the inverse areas stored (a
+    /// multiplication per entry, no division).
+    fn column(&self, j: ElementId, out: &mut [f32]) {
+        self.row_stats(j, out);
+        let Some(&aj) = self.area.get(j.index()) else {
+            return;
+        };
+        for (f, inv) in out.iter_mut().zip(&self.inv_area) {
+            if *f != 0.0 {
+                *f = (aj * *f as f64 * inv) as f32;
+            }
+        }
     }
 }
 

@@ -33,9 +33,12 @@
 //!
 //! Overrelaxation: with `w > 1` each shot sends `w` times the unshot radiosity, leaving
 //! `(1 - w) db_j` (negative: later shots take it back). Off (`w = 1`) by default; a factor
-//! somewhat above 1 can save shots (overshooting: Feda & Purgathofer 1992; Shao & Badler
-//! 1993); not tuned here. Then the unshot
-//! power is no longer monotone, and iterates are no longer lower bounds.
+//! somewhat above 1 saves shots (overshooting: Feda & Purgathofer 1992; Shao & Badler 1993).
+//! Then the unshot power is no longer monotone, and iterates are no longer lower bounds.
+//! Measured on the Cornell box with hemicube columns (res 128, batches of 2) to 1% unshot
+//! (`cargo run --release -p radiosity --example southwell_shots -- N 0.01 W...`), shots per
+//! element for w = 1 / 1.1 / 1.15 / 1.2 / 1.3 / 1.5: 2,000 elements 2.16 / 1.60 / 1.54 /
+//! 1.68 / 2.21 / 3.70; 4,000 elements 2.14 / 1.58 / 1.53 / 1.68 (w = 1.15 saves 28%).
 //!
 //! Residual: the unshot fraction `||db|| / ||b||` (power norm, see [`super`]), i.e. unshot
 //! power over the total power the solution so far carries. `db` is exactly the residual of the
@@ -49,7 +52,8 @@
 //! tolerance is reached mid-batch.
 //!
 //! Cost: per shot one column (a strided read of a dense matrix, or one form-factor row on
-//! demand) and `O(n)`; memory 2 vectors of `n` and one column. Progressive: a useful image after
+//! demand) and `O(n)` (in batches: one pass over the elements per batch, which applies the
+//! batch's columns, sums the powers and keeps the next batch's shooters); memory 2 vectors of `n` and one column. Progressive: a useful image after
 //! a few shots, but to full convergence it needs as many column evaluations as Jacobi needs
 //! row evaluations, or more.
 
@@ -71,6 +75,11 @@ pub struct Southwell<'a> {
     b: Vec<DVec3>,
     unshot: Vec<DVec3>,
     column: Vec<f32>,
+    /// Column buffers of a batch, reused.
+    columns: Vec<Vec<f32>>,
+    /// The elements with the most unshot power, most first, as the last batch left them
+    /// (empty: unknown).
+    top: Vec<(f64, usize)>,
     total_area: f64,
     rho_avg: DVec3,
     /// Element to shoot next.
@@ -112,6 +121,8 @@ impl<'a> Southwell<'a> {
             b: system.emission.to_vec(),
             unshot: system.emission.to_vec(),
             column: vec![0.0; n],
+            columns: Vec::new(),
+            top: Vec::new(),
             total_area,
             rho_avg,
             next: 0,
@@ -135,8 +146,9 @@ impl<'a> Southwell<'a> {
 
     /// `k` shots at once: the `k` elements with the most unshot power shoot the unshot
     /// radiosity they hold now; their columns are computed in parallel (what makes shooting
-    /// with on-demand hemicubes use every core), then applied one after the other. Energy they
-    /// receive from each other in the batch stays unshot for later. `k = 1` is [`Self::shoot`].
+    /// with on-demand hemicubes use every core), then applied together in one pass over the
+    /// elements (in parallel chunks), which also sums the powers and picks the next batch. Energy they receive
+    /// from each other in the batch stays unshot for later. `k = 1` is [`Self::shoot`].
     pub fn shoot_batch(&mut self, k: usize) -> Result<()> {
         use rayon::prelude::*;
         let n = self.b.len();
@@ -146,49 +158,81 @@ impl<'a> Southwell<'a> {
         if k <= 1 {
             return self.shoot();
         }
-        let sys = &self.system;
-        let mut order: Vec<(f64, usize)> = (0..n)
-            .map(|i| (sys.area[i] * l1(self.unshot[i]), i))
+        let sys = self.system;
+        if self.top.len() < k {
+            // Not known from the last batch (first batch, or a larger one): one pass.
+            let mut top = Vec::with_capacity(k);
+            for i in 0..n {
+                push_top(&mut top, k, sys.area[i] * l1(self.unshot[i]), i);
+            }
+            self.top = top;
+        }
+        let shooters: Vec<usize> = self.top[..k.min(self.top.len())]
+            .iter()
             .filter(|(p, _)| *p > 0.0)
+            .map(|(_, i)| *i)
             .collect();
-        let k = k.min(order.len());
+        let k = shooters.len();
         if k == 0 {
             return Ok(());
         }
-        order.select_nth_unstable_by(k - 1, |a, b| b.0.total_cmp(&a.0));
-        let shooters: Vec<usize> = order[..k].iter().map(|(_, i)| *i).collect();
+        if self.columns.len() < k {
+            self.columns.resize_with(k, || vec![0.0f32; n]);
+        }
         let transport = self.transport;
-        let columns: Vec<Vec<f32>> = shooters
-            .par_iter()
-            .map(|&j| {
-                let mut c = vec![0.0f32; n];
-                transport.column(j, &mut c);
-                c
+        self.columns[..k]
+            .par_iter_mut()
+            .zip(&shooters)
+            .for_each(|(c, &j)| transport.column(j, c));
+        let shot: Vec<DVec3> = shooters.iter().map(|&j| self.w * self.unshot[j]).collect();
+        for (&j, s) in shooters.iter().zip(&shot) {
+            self.unshot[j] -= *s;
+        }
+        let columns = &self.columns[..k];
+        let keep = self.top.len().max(k);
+        // The pass runs in fixed chunks on the pool (the same sums for any thread count);
+        // the chunks' sums and top lists are merged in order.
+        let parts: Vec<ChunkSums> = self
+            .b
+            .par_chunks_mut(APPLY_CHUNK)
+            .zip(self.unshot.par_chunks_mut(APPLY_CHUNK))
+            .enumerate()
+            .map(|(ci, (bc, uc))| {
+                let start = ci * APPLY_CHUNK;
+                let mut top = Vec::with_capacity(keep);
+                let (mut unshot_power, mut power) = (0.0, 0.0);
+                for (o, (b, u)) in bc.iter_mut().zip(uc.iter_mut()).enumerate() {
+                    let i = start + o;
+                    let mut got = DVec3::ZERO;
+                    for (c, s) in columns.iter().zip(&shot) {
+                        got += c[i] as f64 * *s;
+                    }
+                    let d = sys.rho[i] * got;
+                    *b += d;
+                    *u += d;
+                    let p = sys.area[i] * l1(*u);
+                    unshot_power += p;
+                    power += sys.area[i] * l1(*b);
+                    push_top(&mut top, keep, p, i);
+                }
+                (unshot_power, power, top)
             })
             .collect();
-        for (&j, column) in shooters.iter().zip(&columns) {
-            let s = self.w * self.unshot[j];
-            self.unshot[j] -= s;
-            for i in 0..n {
-                let d = sys.rho[i] * (column[i] as f64 * s);
-                self.b[i] += d;
-                self.unshot[i] += d;
-            }
-            self.shots += 1;
-        }
-        let (mut unshot_power, mut power, mut best, mut next) = (0.0, 0.0, -1.0, 0);
-        for i in 0..n {
-            let p = sys.area[i] * l1(self.unshot[i]);
-            unshot_power += p;
-            power += sys.area[i] * l1(self.b[i]);
-            if p > best {
-                best = p;
-                next = i;
+        let mut top = std::mem::take(&mut self.top);
+        top.clear();
+        let (mut unshot_power, mut power) = (0.0, 0.0);
+        for (u, p, t) in parts {
+            unshot_power += u;
+            power += p;
+            for (q, i) in t {
+                push_top(&mut top, keep, q, i);
             }
         }
+        self.next = top[0].1;
+        self.top = top;
         self.unshot_power = unshot_power;
         self.power = power;
-        self.next = next;
+        self.shots += k;
         check_finite("southwell", self.residual())
     }
 
@@ -199,6 +243,7 @@ impl<'a> Southwell<'a> {
             return Ok(());
         }
         let j = self.next;
+        self.top.clear();
         self.transport.column(j, &mut self.column);
         let s = self.w * self.unshot[j];
         self.unshot[j] -= s;
@@ -252,6 +297,25 @@ impl<'a> Southwell<'a> {
             .sum();
         unshot / self.total_area / (DVec3::ONE - self.rho_avg)
     }
+}
+
+/// Elements per task of the batch pass (fixed, so that the sums do not depend on the pool).
+const APPLY_CHUNK: usize = 4096;
+
+/// One chunk of the batch pass: unshot power, power, and its top list.
+type ChunkSums = (f64, f64, Vec<(f64, usize)>);
+
+/// Keeps `top` the (at most) `k` largest `(p, i)` seen, largest first; ties keep the earlier.
+#[inline]
+fn push_top(top: &mut Vec<(f64, usize)>, k: usize, p: f64, i: usize) {
+    if top.len() == k {
+        if p <= top[k - 1].0 {
+            return;
+        }
+        top.pop();
+    }
+    let at = top.iter().position(|(q, _)| p > *q).unwrap_or(top.len());
+    top.insert(at, (p, i));
 }
 
 impl Solver for Southwell<'_> {
