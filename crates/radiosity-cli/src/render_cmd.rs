@@ -39,9 +39,10 @@ pub struct SolveArgs {
     /// Most solver steps.
     #[arg(long, default_value_t = 1000)]
     pub max_iterations: usize,
-    /// Overrelaxation factor in (0, 2); 1 is off.
-    #[arg(long, default_value_t = 1.0)]
-    pub overrelaxation: f64,
+    /// Overrelaxation factor in (0, 2); 1 is off. Default: 1.15 for southwell (fewer shots),
+    /// 1 for the others.
+    #[arg(long)]
+    pub overrelaxation: Option<f64>,
     /// Visibility samples per element side (overrides the quality's).
     #[arg(long)]
     pub rays: Option<usize>,
@@ -81,7 +82,10 @@ impl SolveArgs {
             o.solve.tolerance = t;
         }
         o.solve.max_iterations = self.max_iterations;
-        o.solve.overrelaxation = self.overrelaxation;
+        o.solve.overrelaxation = self.overrelaxation.unwrap_or(match o.solver {
+            SolverKind::Southwell => radiosity::solve::southwell::DEFAULT_OVERRELAXATION,
+            _ => 1.0,
+        });
         if let Some(r) = self.rays {
             if r == 0 {
                 return Err(Error::InvalidArgument("--rays must be at least 1".into()));

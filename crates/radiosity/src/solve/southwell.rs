@@ -39,6 +39,8 @@
 //! (`cargo run --release -p radiosity --example southwell_shots -- N 0.01 W...`), shots per
 //! element for w = 1 / 1.1 / 1.15 / 1.2 / 1.3 / 1.5: 2,000 elements 2.16 / 1.60 / 1.54 /
 //! 1.68 / 2.21 / 3.70; 4,000 elements 2.14 / 1.58 / 1.53 / 1.68 (w = 1.15 saves 28%).
+//! The CLI therefore shoots with [`DEFAULT_OVERRELAXATION`] = 1.15 unless told otherwise; the
+//! library default ([`SolveParams`]) stays 1 (monotone, lower-bound iterates).
 //!
 //! Residual: the unshot fraction `||db|| / ||b||` (power norm, see [`super`]), i.e. unshot
 //! power over the total power the solution so far carries. `db` is exactly the residual of the
@@ -58,6 +60,10 @@
 //! row evaluations, or more.
 
 use std::borrow::Cow;
+
+/// Overrelaxation the CLI uses for Southwell unless `--overrelaxation` says otherwise: the
+/// factor that saved the most shots on the Cornell box (module header).
+pub const DEFAULT_OVERRELAXATION: f64 = 1.15;
 
 use glam::DVec3;
 
