@@ -37,4 +37,5 @@ if [ -f bench/out/mitsuba/cornell_128.npy ]; then
   python3 bench/mitsuba/compare.py --scene "$SCENE" --quality default
   python3 bench/mitsuba/radiosity_time_to_error.py "$SCENE" --mitsuba
 fi
+python3 bench/pyviewfactor/cube.py 20 || echo "pyviewfactor missing: pip install 'pyviewfactor==1.1.*'"
 RAYON_NUM_THREADS=2 bash bench/rays/run.sh 1000000
