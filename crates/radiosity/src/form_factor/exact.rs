@@ -16,7 +16,7 @@
 //! only for pairs that may be occluded. Limits: partial visibility is sampled, not refined (use
 //! `adaptive` for that); a dense matrix needs 4 n^2 bytes.
 
-use super::shaft::{self, Occluders, Scratch};
+use super::shaft::{self, Occluders, PairCuller, Scratch};
 use super::{analytic, FormFactorMatrix, FormFactorMethod};
 use crate::error::Result;
 use crate::ids::ElementId;
@@ -51,18 +51,34 @@ pub struct Exact<'a> {
     mesh: &'a Mesh,
     occ: &'a Occluders,
     params: ExactParams,
+    /// Per-element shaft masks, built on first use (`None` inside: too many occluders).
+    culler: std::sync::OnceLock<Option<PairCuller>>,
 }
 
 impl<'a> Exact<'a> {
     /// The method over a mesh and its occluders.
     pub fn new(mesh: &'a Mesh, occ: &'a Occluders, params: ExactParams) -> Self {
-        Exact { mesh, occ, params }
+        Exact {
+            mesh,
+            occ,
+            params,
+            culler: Default::default(),
+        }
     }
 
     /// G = A_i F_ij for one pair (symmetric: the pair is put in canonical order first).
     pub fn pair(&self, i: ElementId, j: ElementId, s: &mut Scratch) -> f64 {
         let (a, b) = if i <= j { (i, j) } else { (j, i) };
-        pair_g(self.mesh, self.occ, a, b, &self.params, s)
+        pair_g(self.mesh, self.occ, self.culler(), a, b, &self.params, s)
+    }
+
+    fn culler(&self) -> Option<&PairCuller> {
+        if !self.params.occlusion {
+            return None;
+        }
+        self.culler
+            .get_or_init(|| PairCuller::new(self.occ, self.mesh))
+            .as_ref()
     }
 }
 
@@ -71,10 +87,12 @@ pub(crate) fn pair_key(a: ElementId, b: ElementId, seed: u64) -> u64 {
     mix64(((a.0 as u64) << 32 | b.0 as u64) ^ mix64(seed))
 }
 
-/// G = A_a F_ab with visibility, for a < b.
+/// G = A_a F_ab with visibility, for a < b. `culler` (built for `mesh` and `occ`) gives the
+/// same candidates as the BVH path, faster; `None` takes the BVH path.
 pub(crate) fn pair_g(
     mesh: &Mesh,
     occ: &Occluders,
+    culler: Option<&PairCuller>,
     a: ElementId,
     b: ElementId,
     params: &ExactParams,
@@ -94,7 +112,19 @@ pub(crate) fn pair_g(
         return g.max(0.0);
     }
     let ignore = [sa.0, sb.0];
-    if !shaft::may_be_occluded(occ, p.vertices(), q.vertices(), ignore, s) {
+    let maybe = match culler {
+        Some(c) => c.may_be_occluded(
+            occ,
+            a.index(),
+            b.index(),
+            ignore,
+            p.vertices(),
+            q.vertices(),
+            s,
+        ),
+        None => shaft::may_be_occluded(occ, p.vertices(), q.vertices(), ignore, s),
+    };
+    if !maybe {
         return g;
     }
     let v = shaft::visible_fraction(
@@ -183,14 +213,16 @@ impl FormFactorMethod for Exact<'_> {
     }
 
     fn row(&self, i: ElementId, out: &mut [f32]) {
+        let culler = self.culler();
         symmetric_row(self.mesh, i, out, |a, b, s| {
-            pair_g(self.mesh, self.occ, a, b, &self.params, s)
+            pair_g(self.mesh, self.occ, culler, a, b, &self.params, s)
         });
     }
 
     fn matrix(&self, limit_bytes: u128, progress: &dyn Progress) -> Result<FormFactorMatrix> {
+        let culler = self.culler();
         symmetric_matrix(self.mesh, limit_bytes, progress, |a, b, s| {
-            pair_g(self.mesh, self.occ, a, b, &self.params, s)
+            pair_g(self.mesh, self.occ, culler, a, b, &self.params, s)
         })
     }
 }

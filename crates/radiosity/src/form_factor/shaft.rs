@@ -34,6 +34,8 @@ pub struct Occluders {
     pub rays_cast: std::sync::atomic::AtomicU64,
     /// The triangles packed for direct ray tests.
     packed: Vec<[f32; 9]>,
+    /// The surface id of each triangle.
+    ids: Vec<u32>,
 }
 
 impl Occluders {
@@ -60,6 +62,7 @@ impl Occluders {
             scale,
             rays_cast: Default::default(),
             packed,
+            ids,
         }
     }
 }
@@ -111,6 +114,168 @@ pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
     }
     if q.len() >= 3 {
         try_plane(q[0], q[1], q[2]);
+    }
+}
+
+/// Per-element data for the shaft test of element pairs of one mesh, built once per mesh: for
+/// every element and occluder triangle, whether a vertex of the element lies strictly below
+/// (`< -eps`) or above (`> eps`) the triangle's plane, as bit masks, and the elements' bounding
+/// boxes. Step 2 of [`may_be_occluded`] (the shaft lies on one side of the triangle's plane)
+/// then costs a few word operations per pair, and step 1 (the pair's bounding box) a box test
+/// on the few triangles left, instead of a BVH traversal and a plane test per candidate; the
+/// candidates are exactly those of [`may_be_occluded`] (same arithmetic; the test
+/// `culler_matches_the_bvh_path` checks every pair of a Cornell mesh).
+pub struct PairCuller {
+    words: usize,
+    /// `neg[e * words + w]`: bit `t % 64` of word `t / 64` set when a vertex of element `e`
+    /// lies below triangle `t`'s plane by more than `eps`.
+    neg: Vec<u64>,
+    /// The same for above.
+    pos: Vec<u64>,
+    /// Per surface id, the bits of its own triangles (which never occlude its elements).
+    own: Vec<u64>,
+    /// Element bounding boxes.
+    lo: Vec<DVec3>,
+    hi: Vec<DVec3>,
+}
+
+impl PairCuller {
+    /// Most occluder triangles for which masks are built (64 words per element); above it,
+    /// [`may_be_occluded`] (BVH) is the better test.
+    pub const MAX_TRIANGLES: usize = 4096;
+
+    /// Builds the masks for every element of `mesh`, whose surfaces `occ` was built from.
+    /// `None` when there are more than [`Self::MAX_TRIANGLES`] triangles.
+    pub fn new(occ: &Occluders, mesh: &crate::mesh::Mesh) -> Option<Self> {
+        use rayon::prelude::*;
+        let nt = occ.triangles.len();
+        if nt > Self::MAX_TRIANGLES {
+            return None;
+        }
+        let words = nt.div_ceil(64).max(1);
+        let eps = 1e-9 * occ.scale;
+        // Unit normals exactly as `may_be_occluded` computes them (zero for degenerate ones,
+        // which never survive).
+        let normals: Vec<Option<DVec3>> = occ
+            .triangles
+            .iter()
+            .map(|tri| {
+                let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+                let len = n.length();
+                (len != 0.0).then(|| n / len)
+            })
+            .collect();
+        let n = mesh.len();
+        let mut neg = vec![0u64; n * words];
+        let mut pos = vec![0u64; n * words];
+        neg.par_chunks_mut(words)
+            .zip(pos.par_chunks_mut(words))
+            .enumerate()
+            .for_each(|(e, (ng, ps))| {
+                let poly = mesh.polygon(crate::ids::ElementId::from(e));
+                for (t, (tri, nrm)) in occ.triangles.iter().zip(&normals).enumerate() {
+                    let Some(nrm) = nrm else { continue };
+                    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                    for v in poly.vertices() {
+                        let sd = nrm.dot(*v - tri[0]);
+                        lo = lo.min(sd);
+                        hi = hi.max(sd);
+                    }
+                    if lo < -eps {
+                        ng[t / 64] |= 1 << (t % 64);
+                    }
+                    if hi > eps {
+                        ps[t / 64] |= 1 << (t % 64);
+                    }
+                }
+            });
+        let nsurf = occ.ids.iter().map(|&id| id as usize + 1).max().unwrap_or(0);
+        let mut own = vec![0u64; nsurf * words];
+        for (t, &id) in occ.ids.iter().enumerate() {
+            own[id as usize * words + t / 64] |= 1 << (t % 64);
+        }
+        let (lo, hi) = (0..n)
+            .map(|e| {
+                let poly = mesh.polygon(crate::ids::ElementId::from(e));
+                poly.vertices().iter().fold(
+                    (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                    |(lo, hi), v| (lo.min(*v), hi.max(*v)),
+                )
+            })
+            .unzip();
+        Some(PairCuller {
+            words,
+            neg,
+            pos,
+            own,
+            lo,
+            hi,
+        })
+    }
+
+    /// [`may_be_occluded`] for elements `a` and `b` (polygons `p`, `q`, on surfaces `sa`, `sb`)
+    /// of the mesh the culler was built for: the same answer and the same surviving
+    /// triangles left in `s` for [`visible_fraction`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn may_be_occluded(
+        &self,
+        occ: &Occluders,
+        a: usize,
+        b: usize,
+        surfaces: [u32; 2],
+        p: &[DVec3],
+        q: &[DVec3],
+        s: &mut Scratch,
+    ) -> bool {
+        if !self.candidates(occ, a, b, surfaces, s) {
+            return false;
+        }
+        hull_stage(occ, p, q, 1e-9 * occ.scale, s)
+    }
+
+    /// Steps 1 and 2 of [`may_be_occluded`] (the shaft straddles the triangle's plane, and the
+    /// triangle meets the pair's bounding box, by the same six planes and test as there):
+    /// leaves the candidates in `s.candidates`, in index order; whether there are any.
+    fn candidates(
+        &self,
+        occ: &Occluders,
+        a: usize,
+        b: usize,
+        surfaces: [u32; 2],
+        s: &mut Scratch,
+    ) -> bool {
+        let eps = 1e-9 * occ.scale;
+        let w = self.words;
+        let (na, nb) = (&self.neg[a * w..(a + 1) * w], &self.neg[b * w..(b + 1) * w]);
+        let (pa, pb) = (&self.pos[a * w..(a + 1) * w], &self.pos[b * w..(b + 1) * w]);
+        let own = |sf: u32, k: usize| self.own.get(sf as usize * w + k).copied().unwrap_or(0);
+        let lo = self.lo[a].min(self.lo[b]);
+        let hi = self.hi[a].max(self.hi[b]);
+        let bx = [
+            (DVec3::X, -lo.x + eps),
+            (-DVec3::X, hi.x + eps),
+            (DVec3::Y, -lo.y + eps),
+            (-DVec3::Y, hi.y + eps),
+            (DVec3::Z, -lo.z + eps),
+            (-DVec3::Z, hi.z + eps),
+        ];
+        s.candidates.clear();
+        for k in 0..w {
+            let mut m =
+                (na[k] | nb[k]) & (pa[k] | pb[k]) & !(own(surfaces[0], k) | own(surfaces[1], k));
+            while m != 0 {
+                let t = k * 64 + m.trailing_zeros() as usize;
+                m &= m - 1;
+                let tri = &occ.triangles[t];
+                let outside = bx
+                    .iter()
+                    .any(|(n, d)| tri.iter().all(|v| n.dot(*v) + d < 0.0));
+                if !outside {
+                    s.candidates.push(t as u32);
+                }
+            }
+        }
+        !s.candidates.is_empty()
     }
 }
 
@@ -174,8 +339,13 @@ pub fn may_be_occluded(
     if s.candidates.is_empty() {
         return false;
     }
-    // 3. The exact hull planes, only for pairs that still have candidates: a triangle entirely
-    //    outside one of them cannot block.
+    hull_stage(occ, p, q, eps, s)
+}
+
+/// Step 3 of [`may_be_occluded`] on the candidates in `s`: the exact hull planes, only for
+/// pairs that still have candidates (a triangle entirely outside one of them cannot block);
+/// leaves the survivors, packed, in `s.blockers`.
+fn hull_stage(occ: &Occluders, p: &[DVec3], q: &[DVec3], eps: f64, s: &mut Scratch) -> bool {
     hull_planes(p, q, eps, &mut s.planes);
     let planes = &s.planes;
     s.candidates.retain(|&t| {
@@ -357,5 +527,90 @@ mod ray_tests {
             }
         }
         assert_eq!(disagree, 0);
+    }
+}
+
+#[cfg(test)]
+mod culler_tests {
+    use super::*;
+    use crate::ids::ElementId;
+    use crate::mesh::{Mesh, MeshParams};
+
+    /// Every pair of a Cornell mesh: the masks give the BVH path's answer, candidates and
+    /// survivors (as sets), so `exact` gives the same factors either way.
+    #[test]
+    fn culler_matches_the_bvh_path() {
+        let scene = crate::testing::cornell_box();
+        let mesh = Mesh::subdivide(&scene, MeshParams::Elements(400)).unwrap();
+        let occ = Occluders::from_mesh(&mesh);
+        let culler = PairCuller::new(&occ, &mesh).unwrap();
+        let (mut s1, mut s2) = (Scratch::default(), Scratch::default());
+        let (mut maybe, mut straddle) = (0, 0);
+        for a in 0..mesh.len() {
+            for b in a + 1..mesh.len() {
+                let (sa, sb) = (mesh.surface[a].0, mesh.surface[b].0);
+                if sa == sb {
+                    continue;
+                }
+                let p = mesh.polygon(ElementId::from(a));
+                let q = mesh.polygon(ElementId::from(b));
+                let (p, q) = (p.vertices(), q.vertices());
+                let want = may_be_occluded(&occ, p, q, [sa, sb], &mut s1);
+                let got = culler.may_be_occluded(&occ, a, b, [sa, sb], p, q, &mut s2);
+                assert_eq!(want, got, "pair {a} {b}");
+                let mut c1 = s1.candidates.clone();
+                c1.sort();
+                assert_eq!(c1, s2.candidates, "pair {a} {b}");
+                let mut b1 = s1.blockers.clone();
+                let mut b2 = s2.blockers.clone();
+                b1.sort_by(|x, y| x.partial_cmp(y).unwrap());
+                b2.sort_by(|x, y| x.partial_cmp(y).unwrap());
+                assert_eq!(b1, b2);
+                maybe += got as usize;
+                straddle += culler.candidates(&occ, a, b, [sa, sb], &mut s2) as usize;
+            }
+        }
+        // The test means something: the blocks put many pairs in both classes.
+        assert!(maybe > 5000 && straddle > maybe, "{maybe} {straddle}");
+    }
+
+    #[test]
+    #[ignore = "counting printout; run with --ignored --nocapture"]
+    fn count_pair_classes() {
+        let scene = crate::testing::cornell_box();
+        let mesh = Mesh::subdivide(&scene, MeshParams::Elements(2000)).unwrap();
+        let occ = Occluders::from_mesh(&mesh);
+        let culler = PairCuller::new(&occ, &mesh).unwrap();
+        let mut s = Scratch::default();
+        let (mut pairs, mut front, mut cand, mut hull, mut ncand, mut nhull) = (0, 0, 0, 0, 0, 0);
+        for a in 0..mesh.len() {
+            for b in a + 1..mesh.len() {
+                let (sa, sb) = (mesh.surface[a].0, mesh.surface[b].0);
+                if sa == sb {
+                    continue;
+                }
+                pairs += 1;
+                let p = mesh.polygon(ElementId::from(a));
+                let q = mesh.polygon(ElementId::from(b));
+                if super::super::analytic::polygon_to_polygon(p.vertices(), q.vertices()) <= 0.0 {
+                    continue;
+                }
+                front += 1;
+                if culler.candidates(&occ, a, b, [sa, sb], &mut s) {
+                    cand += 1;
+                    ncand += s.candidates.len();
+                    if hull_stage(&occ, p.vertices(), q.vertices(), 1e-9 * occ.scale, &mut s) {
+                        hull += 1;
+                        nhull += s.candidates.len();
+                    }
+                }
+            }
+        }
+        println!(
+            "{} elements, {} triangles: {pairs} pairs, {front} facing, {cand} with candidates \
+             ({ncand}), {hull} after the hull ({nhull})",
+            mesh.len(),
+            occ.triangles.len()
+        );
     }
 }

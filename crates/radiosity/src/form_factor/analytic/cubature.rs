@@ -8,24 +8,25 @@ use glam::DVec3;
 
 /// Highest cubature order (points per direction).
 pub const MAX_ORDER: usize = 8;
-const MAX_POINTS: usize = MAX_ORDER * MAX_ORDER + 4;
 
-/// Cubature points of one patch, as structure of arrays.
-struct Points {
-    x: [f64; MAX_POINTS],
-    y: [f64; MAX_POINTS],
-    z: [f64; MAX_POINTS],
-    w: [f64; MAX_POINTS],
+/// Cubature points of one patch, as structure of arrays, room for `N` points (`order^2`
+/// rounded up to a multiple of 4: the buffers are sized per order so that the zeroing of a
+/// fresh buffer stays small next to the kernel evaluations).
+struct Points<const N: usize> {
+    x: [f64; N],
+    y: [f64; N],
+    z: [f64; N],
+    w: [f64; N],
     n: usize,
 }
 
-impl Points {
+impl<const N: usize> Points<N> {
     fn new() -> Self {
         Points {
-            x: [0.0; MAX_POINTS],
-            y: [0.0; MAX_POINTS],
-            z: [0.0; MAX_POINTS],
-            w: [0.0; MAX_POINTS],
+            x: [0.0; N],
+            y: [0.0; N],
+            z: [0.0; N],
+            w: [0.0; N],
             n: 0,
         }
     }
@@ -88,12 +89,28 @@ fn patches(poly: &[DVec3], mut f: impl FnMut(&[DVec3])) {
 /// `int_p int_q cos_p cos_q / (pi r^2)` by `order x order` Gauss points per patch, with the
 /// front normals `np`, `nq`. Both polygons must lie in front of each other.
 pub fn kernel_cubature(p: &[DVec3], np: DVec3, q: &[DVec3], nq: DVec3, order: usize) -> f64 {
-    let order = order.clamp(1, MAX_ORDER);
-    let mut pp = Points::new();
-    let mut qq = Points::new();
+    match order.clamp(1, MAX_ORDER) {
+        o @ 1..=2 => kernel_cubature_n::<4>(p, np, q, nq, o),
+        o @ 3..=4 => kernel_cubature_n::<16>(p, np, q, nq, o),
+        o @ 5..=6 => kernel_cubature_n::<36>(p, np, q, nq, o),
+        o => kernel_cubature_n::<64>(p, np, q, nq, o),
+    }
+}
+
+/// [`kernel_cubature`] with buffers for `N >= order^2` points per patch (`N` a multiple of 4).
+fn kernel_cubature_n<const N: usize>(
+    p: &[DVec3],
+    np: DVec3,
+    q: &[DVec3],
+    nq: DVec3,
+    order: usize,
+) -> f64 {
+    debug_assert!(order * order <= N && N % 4 == 0);
+    let mut pp = Points::<N>::new();
+    let mut qq = Points::<N>::new();
     // Per-q-point: n_p . y and n_q . y.
-    let mut ay = [0.0; MAX_POINTS];
-    let mut cy = [0.0; MAX_POINTS];
+    let mut ay = [0.0; N];
+    let mut cy = [0.0; N];
     let mut total = 0.0;
     patches(p, |pa| {
         pp.fill(pa, np, order);
