@@ -69,13 +69,120 @@ impl Occluders {
 
 /// Planes (n, d), inside where `n . x + d >= -eps`, of the convex hull of two convex polygons.
 /// `out` is cleared first.
+///
+/// The candidates are the planes of the two polygons and every plane through an edge of one
+/// and a vertex of the other, kept when all vertices lie on one side (within `eps`). Per edge
+/// `(a, b)` of a polygon with unit normal `n`, the vertices are projected once onto the plane
+/// perpendicular to the edge (2D coordinates along `(b - a) x n` and `n`), where the plane
+/// through the edge and a vertex `c` is the line through the origin and `c`: each candidate
+/// costs 2D cross products instead of a 3D normal and 3D distances (a quarter of the work of
+/// [`hull_planes_direct`], which gives the same planes to rounding and serves polygons with
+/// more than 16 vertices or a degenerate one).
 pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
+    let np = geometry::normal(p);
+    let nq = geometry::normal(q);
+    if p.len().max(q.len()) > 16
+        || p.len() < 3
+        || q.len() < 3
+        || np == DVec3::ZERO
+        || nq == DVec3::ZERO
+    {
+        return hull_planes_direct(p, q, eps, out);
+    }
+    out.clear();
+    let (mut tx, mut ty) = ([0.0f64; 16], [0.0f64; 16]);
+    for (s, t, ns) in [(p, q, np), (q, p, nq)] {
+        let m = s.len();
+        for k in 0..m {
+            let (a, b) = (s[k], s[(k + 1) % m]);
+            let u = b - a;
+            let e1 = u.cross(ns);
+            let l1 = e1.length();
+            if l1 == 0.0 {
+                continue;
+            }
+            let e1 = e1 / l1;
+            let e2 = e1.cross(u).normalize_or_zero();
+            // `s` is convex and planar: its vertices lie on one side of every plane through
+            // the edge, so the one farthest from the edge stands for all of them.
+            let (mut sx, mut sy) = (0.0f64, 0.0f64);
+            for v in s {
+                let d = *v - a;
+                let x = e1.dot(d);
+                if x.abs() > sx.abs() {
+                    (sx, sy) = (x, e2.dot(d));
+                }
+            }
+            for (j, v) in t.iter().enumerate() {
+                let d = *v - a;
+                tx[j] = e1.dot(d);
+                ty[j] = e2.dot(d);
+            }
+            for c in 0..t.len() {
+                let (cx, cy) = (tx[c], ty[c]);
+                // A vertex on the edge's line (within eps: a shared edge) spans no plane.
+                let len = (cx * cx + cy * cy).sqrt();
+                if len <= eps {
+                    continue;
+                }
+                // Signed distance of v to the plane, times len: cx vy - cy vx.
+                let tol = eps * len;
+                let sd = cx * sy - cy * sx;
+                let (mut neg, mut pos) = (sd < -tol, sd > tol);
+                for j in 0..t.len() {
+                    let sd = cx * ty[j] - cy * tx[j];
+                    neg |= sd < -tol;
+                    pos |= sd > tol;
+                }
+                if neg && pos {
+                    continue;
+                }
+                let n = (cx * e2 - cy * e1) / len;
+                let d = -n.dot(a);
+                let plane = if !neg {
+                    DVec4::new(n.x, n.y, n.z, d + eps)
+                } else {
+                    DVec4::new(-n.x, -n.y, -n.z, -d + eps)
+                };
+                push_plane(out, plane, eps);
+            }
+        }
+    }
+    for (s, ns) in [(p, np), (q, nq)] {
+        let d = -ns.dot(s[0]);
+        let (mut neg, mut pos) = (false, false);
+        for v in p.iter().chain(q) {
+            let sd = ns.dot(*v) + d;
+            neg |= sd < -eps;
+            pos |= sd > eps;
+        }
+        if !neg {
+            push_plane(out, DVec4::new(ns.x, ns.y, ns.z, d + eps), eps);
+        } else if !pos {
+            push_plane(out, DVec4::new(-ns.x, -ns.y, -ns.z, -d + eps), eps);
+        }
+    }
+}
+
+/// Appends a plane unless one within rounding of it is there already.
+fn push_plane(out: &mut Vec<DVec4>, plane: DVec4, eps: f64) {
+    if !out.iter().any(|o| {
+        (o.truncate() - plane.truncate()).length_squared() < 1e-18
+            && (o.w - plane.w).abs() <= eps + 1e-9 * (1.0 + plane.w.abs())
+    }) {
+        out.push(plane);
+    }
+}
+
+/// [`hull_planes`] by a 3D normal and 3D distances per candidate plane (any convex polygons).
+pub fn hull_planes_direct(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
     out.clear();
     let all: Vec<DVec3> = p.iter().chain(q.iter()).copied().collect();
     let mut try_plane = |a: DVec3, b: DVec3, c: DVec3| {
         let n = (b - a).cross(c - a);
         let len = n.length();
-        if len <= 0.0 {
+        // As in `hull_planes`: no plane from a point within eps of the line (a, b).
+        if len <= eps * (b - a).length() || len <= 0.0 {
             return;
         }
         let n = n / len;
@@ -93,12 +200,7 @@ pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
         } else {
             return;
         };
-        if !out.iter().any(|o| {
-            (o.truncate() - plane.truncate()).length() < 1e-9
-                && (o.w - plane.w).abs() <= eps + 1e-9 * (1.0 + plane.w.abs())
-        }) {
-            out.push(plane);
-        }
+        push_plane(out, plane, eps);
     };
     for (s, t) in [(p, q), (q, p)] {
         let m = s.len();
@@ -397,8 +499,11 @@ pub fn visible_fraction(
             }
             total += k;
             rays += 1;
-            if crate::visibility::ray_hits_any(&Ray::segment(x, y), &s.blockers) {
+            if let Some(k) = crate::visibility::ray_first_hit(&Ray::segment(x, y), &s.blockers) {
                 any_blocked = true;
+                // Neighbouring rays tend to be stopped by the same triangle: test it first
+                // next time (the answer of an any-hit test does not depend on the order).
+                s.blockers.swap(0, k);
             } else {
                 seen += k;
             }
@@ -612,5 +717,44 @@ mod culler_tests {
             mesh.len(),
             occ.triangles.len()
         );
+    }
+}
+
+#[cfg(test)]
+mod hull_tests {
+    use super::*;
+    use crate::ids::ElementId;
+    use crate::mesh::{Mesh, MeshParams};
+
+    /// The projected construction gives the planes of the direct one, to rounding, on the
+    /// element pairs of a Cornell mesh (walls, floor, skew block faces; quads and triangles).
+    #[test]
+    fn projected_hull_planes_match_the_direct_ones() {
+        let scene = crate::testing::cornell_box();
+        let mesh = Mesh::subdivide(&scene, MeshParams::Elements(150)).unwrap();
+        let occ = Occluders::from_mesh(&mesh);
+        let eps = 1e-9 * occ.scale;
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut compared = 0;
+        for i in 0..mesh.len() {
+            for j in i + 1..mesh.len() {
+                let p = mesh.polygon(ElementId::from(i));
+                let q = mesh.polygon(ElementId::from(j));
+                hull_planes(p.vertices(), q.vertices(), eps, &mut a);
+                hull_planes_direct(p.vertices(), q.vertices(), eps, &mut b);
+                let near = |x: &DVec4, set: &[DVec4]| {
+                    set.iter().any(|y| {
+                        (x.truncate() - y.truncate()).length() < 1e-9
+                            && (x.w - y.w).abs() < 1e-9 * occ.scale
+                    })
+                };
+                assert!(
+                    a.iter().all(|x| near(x, &b)) && b.iter().all(|x| near(x, &a)),
+                    "pair {i} {j}: {a:?} vs {b:?}"
+                );
+                compared += a.len();
+            }
+        }
+        assert!(compared > 50_000, "{compared}");
     }
 }

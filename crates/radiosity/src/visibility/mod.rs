@@ -185,10 +185,23 @@ pub fn pack_triangle(t: &[DVec3; 3]) -> [f32; 9] {
 /// `(0, tmax)`, with the same watertight test as the BVH. For a handful of triangles already
 /// known to be the only candidates (shaft culling) this beats a traversal.
 pub fn ray_hits_any(ray: &Ray, triangles: &[[f32; 9]]) -> bool {
+    ray_first_hit(ray, triangles).is_some()
+}
+
+/// The index of the first of `triangles` (in slice order) that `ray` hits at a parameter in
+/// `(0, tmax)`, as [`ray_hits_any`]; the projection axis is dispatched once per ray.
+pub fn ray_first_hit(ray: &Ray, triangles: &[[f32; 9]]) -> Option<usize> {
     let r = tri::PreparedRay::new(ray.origin, ray.dir, ray.tmax);
-    triangles.iter().any(|t| {
-        tri::intersect(&r, t, ray.tmax).is_some_and(|(tt, _, _)| tt > 0.0 && tt < ray.tmax)
-    })
+    fn first<const KZ: usize>(r: &tri::PreparedRay, triangles: &[[f32; 9]]) -> Option<usize> {
+        triangles.iter().position(|t| {
+            tri::intersect_k::<KZ>(r, t, r.tmax).is_some_and(|(tt, _, _)| tt > 0.0 && tt < r.tmax)
+        })
+    }
+    match r.kz {
+        0 => first::<0>(&r, triangles),
+        1 => first::<1>(&r, triangles),
+        _ => first::<2>(&r, triangles),
+    }
 }
 
 #[cfg(test)]
