@@ -61,10 +61,13 @@ pub const CUBATURE_MAX_RATIO: f64 = 0.5;
 pub fn cubature_order(ratio: f64) -> Option<usize> {
     // Largest ratio for each order: measured worst relative errors over 300 random
     // triangle/quad pairs per ratio (test `calibrate_cubature_orders`, release build) stay
-    // below 1e-9 there (order 3 at 0.03: 9e-11; 4 at 0.15: 4e-10; 5 at 0.35: 7e-10; 6 at 0.5:
-    // 4e-10). 1e-9 keeps closed-enclosure row sums within 1e-8 of 1 at a quarter of the cost
-    // of a 1e-10 table (the order-6 rule costs 1,296 kernel evaluations, order 4 costs 256).
-    const TABLE: [(f64, usize); 4] = [(0.03, 3), (0.15, 4), (0.35, 5), (0.5, 6)];
+    // about 1e-9 there (order 3 at 0.045: 6e-10; 4 at 0.15: 3e-10 to 4e-10; 5 at 0.35: 7e-10
+    // to 1.2e-9 depending on the random set; 6 at 0.5: 4e-10). 1e-9 keeps closed-enclosure row
+    // sums within 1e-8 of 1 at a quarter of the cost of a 1e-10 table (the order-6 rule costs
+    // 1,296 kernel evaluations, order 4 costs 256, order 3 costs 81). Order 3 reached 0.03
+    // until the measurement showed 6e-10 at 0.045 (the pairs of a 10,000-element Cornell box
+    // between 450 and 670 mm apart are order 3 now).
+    const TABLE: [(f64, usize); 4] = [(0.045, 3), (0.15, 4), (0.35, 5), (0.5, 6)];
     TABLE
         .iter()
         .find(|(r, _)| ratio <= *r)
@@ -375,7 +378,8 @@ mod tests {
     fn calibrate_cubature_orders() {
         let mut rng = Rng::new(7);
         for &ratio in &[
-            0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6,
+            0.005, 0.01, 0.02, 0.03, 0.045, 0.05, 0.08, 0.1, 0.15, 0.16, 0.2, 0.25, 0.3, 0.35, 0.36,
+            0.4, 0.5, 0.6,
         ] {
             let mut worst = [0.0f64; 9];
             for _ in 0..300 {
@@ -400,7 +404,7 @@ mod tests {
     fn cubature_order_table_meets_its_bound() {
         // At each table threshold, the default path against the most accurate reference.
         let mut rng = Rng::new(11);
-        for &ratio in &[0.03, 0.15, 0.35, 0.49] {
+        for &ratio in &[0.045, 0.15, 0.35, 0.49] {
             for _ in 0..40 {
                 let (p, q) = random_pair(&mut rng, ratio);
                 let g = reference(&p, &q);

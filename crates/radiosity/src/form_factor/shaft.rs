@@ -79,6 +79,21 @@ impl Occluders {
 /// [`hull_planes_direct`], which gives the same planes to rounding and serves polygons with
 /// more than 16 vertices or a degenerate one).
 pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
+    out.clear();
+    for_each_hull_plane(p, q, eps, |plane| {
+        push_plane(out, plane, eps);
+        false
+    });
+}
+
+/// Calls `f` on every plane of [`hull_planes`] (the polygons' own planes first; duplicates
+/// not removed) until it returns `true` (stop); returns whether it stopped.
+pub fn for_each_hull_plane(
+    p: &[DVec3],
+    q: &[DVec3],
+    eps: f64,
+    mut f: impl FnMut(DVec4) -> bool,
+) -> bool {
     let np = geometry::normal(p);
     let nq = geometry::normal(q);
     if p.len().max(q.len()) > 16
@@ -87,9 +102,29 @@ pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
         || np == DVec3::ZERO
         || nq == DVec3::ZERO
     {
-        return hull_planes_direct(p, q, eps, out);
+        let mut planes = Vec::new();
+        hull_planes_direct(p, q, eps, &mut planes);
+        return planes.into_iter().any(f);
     }
-    out.clear();
+    for (s, ns) in [(p, np), (q, nq)] {
+        let d = -ns.dot(s[0]);
+        let (mut neg, mut pos) = (false, false);
+        for v in p.iter().chain(q) {
+            let sd = ns.dot(*v) + d;
+            neg |= sd < -eps;
+            pos |= sd > eps;
+        }
+        let plane = if !neg {
+            DVec4::new(ns.x, ns.y, ns.z, d + eps)
+        } else if !pos {
+            DVec4::new(-ns.x, -ns.y, -ns.z, -d + eps)
+        } else {
+            continue;
+        };
+        if f(plane) {
+            return true;
+        }
+    }
     let (mut tx, mut ty) = ([0.0f64; 16], [0.0f64; 16]);
     for (s, t, ns) in [(p, q, np), (q, p, nq)] {
         let m = s.len();
@@ -144,24 +179,13 @@ pub fn hull_planes(p: &[DVec3], q: &[DVec3], eps: f64, out: &mut Vec<DVec4>) {
                 } else {
                     DVec4::new(-n.x, -n.y, -n.z, -d + eps)
                 };
-                push_plane(out, plane, eps);
+                if f(plane) {
+                    return true;
+                }
             }
         }
     }
-    for (s, ns) in [(p, np), (q, nq)] {
-        let d = -ns.dot(s[0]);
-        let (mut neg, mut pos) = (false, false);
-        for v in p.iter().chain(q) {
-            let sd = ns.dot(*v) + d;
-            neg |= sd < -eps;
-            pos |= sd > eps;
-        }
-        if !neg {
-            push_plane(out, DVec4::new(ns.x, ns.y, ns.z, d + eps), eps);
-        } else if !pos {
-            push_plane(out, DVec4::new(-ns.x, -ns.y, -ns.z, -d + eps), eps);
-        }
-    }
+    false
 }
 
 /// Appends a plane unless one within rounding of it is there already.
@@ -448,13 +472,16 @@ pub fn may_be_occluded(
 /// pairs that still have candidates (a triangle entirely outside one of them cannot block);
 /// leaves the survivors, packed, in `s.blockers`.
 fn hull_stage(occ: &Occluders, p: &[DVec3], q: &[DVec3], eps: f64, s: &mut Scratch) -> bool {
-    hull_planes(p, q, eps, &mut s.planes);
-    let planes = &s.planes;
-    s.candidates.retain(|&t| {
-        let tri = &occ.triangles[t as usize];
-        !planes
-            .iter()
-            .any(|pl| tri.iter().all(|v| pl.truncate().dot(*v) + pl.w < 0.0))
+    // Each plane culls as soon as it is found, and the construction stops when nothing is left
+    // (the survivors are the same as with all planes first).
+    let cand = &mut s.candidates;
+    for_each_hull_plane(p, q, eps, |pl| {
+        let n = pl.truncate();
+        cand.retain(|&t| {
+            let tri = &occ.triangles[t as usize];
+            !tri.iter().all(|v| n.dot(*v) + pl.w < 0.0)
+        });
+        cand.is_empty()
     });
     // Keep the survivors for `visible_fraction`: no segment of the shaft can meet any other
     // triangle, so shadow rays test these few directly instead of traversing the BVH.
