@@ -15,6 +15,29 @@
 //! `V = sum K v / sum K` in [0, 1]. The form factor is then the exact unoccluded one times V:
 //! never larger than the unoccluded factor, and symmetric (one value per unordered pair).
 //! Samples are a pure function of the pair and the seed: runs are reproducible in parallel.
+//!
+//! ## Cost (what is computed once, what per pair)
+//!
+//! - [`PairCuller`] (built once per mesh, used by `exact`): for every element and occluder
+//!   triangle, whether the element has a vertex below or above the triangle's plane, as bit
+//!   masks. The plane test (step 2 of [`may_be_occluded`]) is then a few word operations per
+//!   pair and the box test (step 1) runs on the few triangles left, instead of a BVH query and
+//!   a plane test per candidate: the same candidates, checked pair by pair by the test
+//!   `culler_matches_the_bvh_path`. [`may_be_occluded`] (BVH) remains for arbitrary polygons
+//!   (`adaptive`'s sub-pairs) and scenes with more than [`PairCuller::MAX_TRIANGLES`].
+//! - The hull planes ([`for_each_hull_plane`]) come from 2D projections per edge, and each one
+//!   culls the candidates as soon as it is found; the construction stops when none is left.
+//! - Shadow rays test the survivors directly ([`crate::visibility::ray_first_hit`]), the
+//!   triangle that stopped the last ray first.
+//!
+//! Measured (callgrind, `view-factors --elements 2000 --group-by element`, built-in Cornell box,
+//! 2,003 elements, 38 occluder triangles, one thread): 1.39 M facing pairs, 0.86 M with
+//! candidates after steps 1-2 (7.7 per pair), 0.56 M after the hull (4.3 per pair), 9 M rays.
+//! Shaft culling went from 19.7 G instructions (BVH query, plane tests, hull planes) to 7.2 G.
+//! Tried and dropped (more instructions, same answers): 16-ray packets against each blocker in
+//! structure-of-arrays lanes (the lanes vectorise, but lose the any-hit early exit); skipping
+//! the triangle test when both ends of a ray lie on one side of the blocker's plane (most
+//! survivors' planes are crossed by the rays).
 
 use crate::geometry;
 use crate::sampling::{self, Rng};
@@ -704,46 +727,6 @@ mod culler_tests {
         }
         // The test means something: the blocks put many pairs in both classes.
         assert!(maybe > 5000 && straddle > maybe, "{maybe} {straddle}");
-    }
-
-    #[test]
-    #[ignore = "counting printout; run with --ignored --nocapture"]
-    fn count_pair_classes() {
-        let scene = crate::testing::cornell_box();
-        let mesh = Mesh::subdivide(&scene, MeshParams::Elements(2000)).unwrap();
-        let occ = Occluders::from_mesh(&mesh);
-        let culler = PairCuller::new(&occ, &mesh).unwrap();
-        let mut s = Scratch::default();
-        let (mut pairs, mut front, mut cand, mut hull, mut ncand, mut nhull) = (0, 0, 0, 0, 0, 0);
-        for a in 0..mesh.len() {
-            for b in a + 1..mesh.len() {
-                let (sa, sb) = (mesh.surface[a].0, mesh.surface[b].0);
-                if sa == sb {
-                    continue;
-                }
-                pairs += 1;
-                let p = mesh.polygon(ElementId::from(a));
-                let q = mesh.polygon(ElementId::from(b));
-                if super::super::analytic::polygon_to_polygon(p.vertices(), q.vertices()) <= 0.0 {
-                    continue;
-                }
-                front += 1;
-                if culler.candidates(&occ, a, b, [sa, sb], &mut s) {
-                    cand += 1;
-                    ncand += s.candidates.len();
-                    if hull_stage(&occ, p.vertices(), q.vertices(), 1e-9 * occ.scale, &mut s) {
-                        hull += 1;
-                        nhull += s.candidates.len();
-                    }
-                }
-            }
-        }
-        println!(
-            "{} elements, {} triangles: {pairs} pairs, {front} facing, {cand} with candidates \
-             ({ncand}), {hull} after the hull ({nhull})",
-            mesh.len(),
-            occ.triangles.len()
-        );
     }
 }
 
