@@ -141,10 +141,15 @@ fn prepare<'a>(p: &'a [DVec3], q: &'a [DVec3]) -> Option<(Prepared<'a>, Prepared
     if pv.len() < 3 || qv.len() < 3 {
         return None;
     }
-    let cp = mean(&pv);
-    let cq = mean(&qv);
-    let rp = radius(&pv, cp);
-    let rq = radius(&qv, cq);
+    // Centroids and radii again only for a clipped polygon (the same values otherwise).
+    let (cp, rp) = match pv {
+        std::borrow::Cow::Owned(ref v) => (mean(v), radius(v, mean(v))),
+        std::borrow::Cow::Borrowed(_) => (cp, rp),
+    };
+    let (cq, rq) = match qv {
+        std::borrow::Cow::Owned(ref v) => (mean(v), radius(v, mean(v))),
+        std::borrow::Cow::Borrowed(_) => (cq, rq),
+    };
     Some((
         Prepared {
             v: pv,
