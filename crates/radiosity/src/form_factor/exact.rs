@@ -19,10 +19,11 @@
 //! The shaft test runs on per-element masks built on first use ([`shaft::PairCuller`]; the
 //! same candidates as the BVH query, so the same factors). Measured with callgrind on
 //! `view-factors --elements 2000 --group-by element` (Cornell, one thread): 57.4 G instructions
-//! before the masks and the cheaper hull, cubature and ray loops, 35.9 G after, with the same
-//! matrix to the bit at 2,003 elements. At 9,995 elements (2 threads, a loaded machine, so CPU
-//! time rather than wall time): 87 s of CPU before, 56 s after; the factors differ by at most
-//! 2 f32 ulps (relative 2.1e-7, from the cubature order table and its rounding).
+//! before the masks and the cheaper hull, cubature and ray loops, 35.5 G after, with the same
+//! matrix to the bit at 2,003 elements. At 9,995 elements, 2 threads, on a machine shared with
+//! other builds (so CPU time is the fair figure): 87 s of CPU before, 55 s after (wall 74 s and
+//! 44 s back to back at load 3; 30.1 s once at load 1.4); the factors differ by at most 2 f32
+//! ulps (relative 2.1e-7, from the cubature order table and its rounding).
 //! Time then goes to shadow rays (~30%), the hull planes (~20%), the cubature (~20%).
 
 use super::shaft::{self, Occluders, PairCuller, Scratch};
