@@ -65,8 +65,8 @@ pub fn cubature_order(ratio: f64) -> Option<usize> {
     // to 1.2e-9 depending on the random set; 6 at 0.5: 4e-10). 1e-9 keeps closed-enclosure row
     // sums within 1e-8 of 1 at a quarter of the cost of a 1e-10 table (the order-6 rule costs
     // 1,296 kernel evaluations, order 4 costs 256, order 3 costs 81). Order 3 reached 0.03
-    // until the measurement showed 6e-10 at 0.045 (the pairs of a 10,000-element Cornell box
-    // between 450 and 670 mm apart are order 3 now).
+    // until the measurement showed 6e-10 at 0.045 (with the ~14 mm elements of a 10,000-element
+    // Cornell box, pairs about 430 to 650 mm apart are order 3 now).
     const TABLE: [(f64, usize); 4] = [(0.045, 3), (0.15, 4), (0.35, 5), (0.5, 6)];
     TABLE
         .iter()
