@@ -78,9 +78,11 @@
 //! polygon (bounding box, orientation, edge functions), a few integer operations per pixel
 //! centre of its bounding box (each gets a masked depth write, no branch), and `3 res^2`
 //! pixel reads to gather the row and clear the buffer. Cornell box, 10k elements, res 128:
-//! about 10.8 M instructions per row (was 19.4-20.4 M with the f64 scanline rasteriser and
-//! per-element transforms; 0.75 vs 1.86 ms per row on one core), 19% of the polygons have no pixel centre in their box and most of the others
-//! a box of 2 x 2 to 4 x 4. A column ([`FormFactorMethod::column`]) is the row scaled by
+//! about 10.5 M instructions per row (callgrind, one thread, `hemicube_rows 10000 128 100
+//! none` minus the one-row run, over 99 rows; 10.8 M before the fixed four-slot setup of
+//! branch hemi3, 19.4-20.4 M with the f64 scanline rasteriser and per-element transforms;
+//! 0.75 vs 1.86 ms per row on one core), 19% of the polygons have no pixel centre in their
+//! box and most of the others a box of 2 x 2 to 4 x 4. A column ([`FormFactorMethod::column`]) is the row scaled by
 //! stored inverse areas. Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128)
 //! plus 10 bytes per mesh vertex, and the mesh copy.
 //!
@@ -655,17 +657,19 @@ impl Hemicube {
         if one != 0 {
             let f = one.trailing_zeros() as usize;
             ctx.stats.polygons_rasterised += 1;
+            // All four slots (a triangle repeats its first vertex in the fourth).
             let mut px = [0i64; 4];
             let mut py = [0i64; 4];
             if (all >> FACE_SHIFT) & 7 == f as u16 && (any >> FACE_SHIFT) & 7 == f as u16 {
                 // Every vertex was snapped on this face already.
-                for (k, &v) in vi.iter().enumerate() {
-                    let [x, y] = ctx.xy[v as usize];
+                for k in 0..4 {
+                    let [x, y] = ctx.xy[el.vi[k] as usize];
                     px[k] = x as i64;
                     py[k] = y as i64;
                 }
             } else {
-                for (k, p) in el.vertices(&self.positions).enumerate() {
+                for k in 0..4 {
+                    let p = self.positions[el.vi[k] as usize];
                     (px[k], py[k]) = self.snap(f, to_face(f, local(fr, p)));
                 }
             }
@@ -715,7 +719,9 @@ impl Hemicube {
     }
 
     /// [`Self::raster`] for a triangle or quadrilateral, with less setup: orientation and
-    /// convexity from the edge vectors (a non-convex one goes to [`Self::raster`]).
+    /// convexity from the edge vectors (a non-convex one goes to [`Self::raster`]). All four
+    /// slots of `px`, `py` are set; a triangle (`m == 3`) repeats its first vertex in the last
+    /// one (a zero edge, which changes neither the box nor the area).
     #[allow(clippy::too_many_arguments)]
     #[inline]
     fn raster_small(
@@ -731,53 +737,49 @@ impl Hemicube {
     ) -> u64 {
         let res = self.params.res;
         let (rows, oy, base) = face_layout(f, res);
-        let Some((c0, c1, r0, r1)) = pixel_box(&px, &py, m, res, rows) else {
+        let Some((c0, c1, r0, r1)) = pixel_box(&px, &py, 4, res, rows) else {
             return 0;
         };
-        let mut dx = [0i64; 4];
-        let mut dy = [0i64; 4];
+        let dx = [px[1] - px[0], px[2] - px[1], px[3] - px[2], px[0] - px[3]];
+        let dy = [py[1] - py[0], py[2] - py[1], py[3] - py[2], py[0] - py[3]];
         let mut area2 = 0i64;
-        for k in 0..m {
-            let j = if k + 1 == m { 0 } else { k + 1 };
-            dx[k] = px[j] - px[k];
-            dy[k] = py[j] - py[k];
+        for k in 0..4 {
             area2 += px[k] * dy[k] - py[k] * dx[k];
         }
         if area2 == 0 {
             return 0;
         }
+        // A triangle of non-zero area is convex; a quadrilateral must turn the way of its
+        // orientation at every corner, or it goes the careful way.
+        if m == 4 {
+            let mut bad = false;
+            for k in 0..4 {
+                let a = (k + 3) & 3;
+                let turn = dx[a] * dy[k] - dy[a] * dx[k];
+                bad |= if area2 > 0 { turn <= 0 } else { turn >= 0 };
+            }
+            if bad {
+                let (mut qx, mut qy) = ([0i64; 12], [0i64; 12]);
+                qx[..4].copy_from_slice(&px);
+                qy[..4].copy_from_slice(&py);
+                return self.raster(f, &mut qx, &mut qy, 4, nf, h, key, buf);
+            }
+        }
         // Counter-clockwise: taking every edge backwards negates its function, so a
         // clockwise polygon only needs its edge vectors negated (each still passes through
         // its start point).
-        if area2 < 0 {
-            for k in 0..m {
-                dx[k] = -dx[k];
-                dy[k] = -dy[k];
-            }
-        }
-        // A triangle of non-zero area is convex; a quadrilateral must turn left at every
-        // corner, or it goes the careful way.
-        if m == 4 {
-            for k in 0..4 {
-                let a = (k + 3) & 3;
-                // Negating both edge vectors keeps the cross product: compare with the
-                // orientation instead.
-                let turn = dx[a] * dy[k] - dy[a] * dx[k];
-                if (area2 > 0 && turn <= 0) || (area2 < 0 && turn >= 0) {
-                    let (mut qx, mut qy) = ([0i64; 12], [0i64; 12]);
-                    qx[..4].copy_from_slice(&px);
-                    qy[..4].copy_from_slice(&py);
-                    return self.raster(f, &mut qx, &mut qy, 4, nf, h, key, buf);
-                }
-            }
-        }
+        let sign = if area2 < 0 { -1 } else { 1 };
         let (cx0, cy0) = (c0 * SUB + SUB / 2, r0 * SUB + SUB / 2);
         let mut edges = [Edge::ALWAYS; 4];
-        for k in 0..m {
-            edges[k] = Edge::new(dx[k], dy[k], px[k], py[k], cx0, cy0);
+        for k in 0..4 {
+            edges[k] = Edge::new(sign * dx[k], sign * dy[k], px[k], py[k], cx0, cy0);
         }
         let span = RasterSpan::new((c0, c1, r0, r1), res, base, oy, nf, h, key);
-        fill(&edges, &span, buf)
+        if m == 3 {
+            fill(&first_edges::<4, 3>(&edges), &span, buf)
+        } else {
+            fill(&edges, &span, buf)
+        }
     }
 
     /// Rasterises a polygon of `m` vertices, snapped to 1/2^16 pixel (see [`Self::snap`]),
@@ -1012,7 +1014,9 @@ fn pixel_box(
 /// The first `M` of `N` edges (`M <= N`).
 #[inline]
 fn first_edges<const N: usize, const M: usize>(edges: &[Edge; N]) -> [Edge; M] {
-    std::array::from_fn(|k| edges[k])
+    let mut out = [Edge::ALWAYS; M];
+    out.copy_from_slice(&edges[..M]);
+    out
 }
 
 /// Depth-tests every pixel of the box whose centre is inside all `edges` (a masked write for
@@ -1020,12 +1024,17 @@ fn first_edges<const N: usize, const M: usize>(edges: &[Edge; N]) -> [Edge; M] {
 #[inline]
 fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
     let mut wrow = edges.map(|e| e.w);
-    let first = s.d0 + s.c0 as f64 * s.dc;
-    for r in s.r0..s.r1 {
-        let row = &mut buf[s.base + r * s.res + s.c0..s.base + r * s.res + s.c1];
+    let width = s.c1 - s.c0;
+    let nrows = s.r1 - s.r0;
+    // (Integer rows and columns convert to f64 exactly either way; through i64 it is one
+    // instruction.)
+    let first = s.d0 + s.c0 as i64 as f64 * s.dc;
+    let start = s.base + s.r0 * s.res + s.c0;
+    let boxed = &mut buf[start..start + (nrows - 1) * s.res + width];
+    for (r, line) in (s.r0..s.r1).zip(boxed.chunks_mut(s.res)) {
         let mut w = wrow;
-        let mut depth = first + r as f64 * s.dr;
-        for slot in row.iter_mut() {
+        let mut depth = first + r as i64 as f64 * s.dr;
+        for slot in &mut line[..width] {
             let mut all = 0i64;
             for e in &w {
                 all |= *e;
@@ -1045,7 +1054,7 @@ fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u
             *e += ed.step_y;
         }
     }
-    ((s.r1 - s.r0) * (s.c1 - s.c0)) as u64
+    (nrows * width) as u64
 }
 
 /// What the element loop of one hemicube works with.
