@@ -4,13 +4,16 @@
 //!
 //! - Build: triangle boxes padded by `4e-6 x` the scene's coordinate scale (so that f32 rounding
 //!   in the quantised node test can never cull a box the ray touches), PLOC with search radius
-//!   "medium", reinsertion ratio 0.05, up to 3 triangles per leaf; parallel where obvhs is. The
-//!   triangles are then stored in leaf order (36 bytes each, plus id) so that a leaf's triangles
-//!   are contiguous.
+//!   "medium", reinsertion ratio 0.25 (raised from 0.05: 5% fewer traversal instructions,
+//!   Cornell shadow rays +9%, about +25% build time), up to 3 triangles per leaf; parallel where
+//!   obvhs is. The triangles are then stored in leaf order (36 bytes each, plus id) so that a
+//!   leaf's triangles are contiguous.
 //! - Node test: all 8 children at once from the 8-bit quantised planes, written as plain 8-lane
 //!   loops that LLVM turns into AVX2 code inside `#[target_feature(enable = "avx2,fma")]`
 //!   wrappers chosen at run time (portable code path otherwise). The far distance is scaled by
-//!   `1 + 2 gamma(3)` (Ize 2013) so the box test is conservative.
+//!   `1 + 2 gamma(3)` (Ize 2013) so the box test is conservative. The slab distances use
+//!   `mul_add` (one rounding instead of two: still inside that bound); on an x86_64 CPU without
+//!   FMA (portable path) that is a library call, slow but correct.
 //! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis.
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
@@ -95,7 +98,7 @@ impl Bvh {
             SortPrecision::U64,
             3,
         );
-        ReinsertionOptimizer::default().run(&mut bvh2, 0.05, None);
+        ReinsertionOptimizer::default().run(&mut bvh2, 0.25, None);
         let cw = bvh2_to_cwbvh(&bvh2, 3, true, false);
         let orig: Vec<u32> = cw
             .primitive_indices
@@ -389,12 +392,18 @@ fn node_hitmask(node: &CwBvhNode, r: &PreparedRay, oct_inv4: u32, tmax: f32) -> 
     let mut hm = 0u32;
     for i in 0..8 {
         let tn = mx(
-            mx(nx[i] as f32 * ai[0] + ao[0], ny[i] as f32 * ai[1] + ao[1]),
-            mx(nz[i] as f32 * ai[2] + ao[2], 0.0),
+            mx(
+                (nx[i] as f32).mul_add(ai[0], ao[0]),
+                (ny[i] as f32).mul_add(ai[1], ao[1]),
+            ),
+            mx((nz[i] as f32).mul_add(ai[2], ao[2]), 0.0),
         );
         let tf = mn(
-            mn(fx[i] as f32 * ai[0] + ao[0], fy[i] as f32 * ai[1] + ao[1]),
-            mn(fz[i] as f32 * ai[2] + ao[2], tmax),
+            mn(
+                (fx[i] as f32).mul_add(ai[0], ao[0]),
+                (fy[i] as f32).mul_add(ai[1], ao[1]),
+            ),
+            mn((fz[i] as f32).mul_add(ai[2], ao[2]), tmax),
         ) * ROBUST;
         let bits = (cb[i] as u32) << (bi[i] & 31);
         hm |= if tn <= tf { bits } else { 0 };
@@ -458,9 +467,10 @@ fn detect_simd() -> bool {
     }
 }
 
-/// Traversal stack: 32 entries inline, spilling to a heap `Vec` (allocated only when used).
+/// Traversal stack: 32 entries inline (left uninitialised), spilling to a heap `Vec` (allocated
+/// only when used). `n` counts all entries; entries `32..` live in `spill`.
 struct Stack {
-    a: [(u32, u32); 32],
+    a: [std::mem::MaybeUninit<(u32, u32)>; 32],
     n: usize,
     spill: Vec<(u32, u32)>,
 }
@@ -469,7 +479,7 @@ impl Stack {
     #[inline(always)]
     fn new() -> Self {
         Stack {
-            a: [(0, 0); 32],
+            a: [const { std::mem::MaybeUninit::uninit() }; 32],
             n: 0,
             spill: Vec::new(),
         }
@@ -478,22 +488,25 @@ impl Stack {
     #[inline(always)]
     fn push(&mut self, v: (u32, u32)) {
         if self.n < 32 {
-            self.a[self.n] = v;
-            self.n += 1;
+            self.a[self.n] = std::mem::MaybeUninit::new(v);
         } else {
             self.spill.push(v);
         }
+        self.n += 1;
     }
 
     #[inline(always)]
     fn pop(&mut self) -> Option<(u32, u32)> {
-        if let Some(v) = self.spill.pop() {
-            return Some(v);
-        }
         if self.n == 0 {
             return None;
         }
         self.n -= 1;
-        Some(self.a[self.n])
+        if self.n < 32 {
+            // SAFETY: entries `0..n` below 32 were written by `push` before `n` passed them.
+            #[allow(unsafe_code)]
+            Some(unsafe { self.a[self.n].assume_init() })
+        } else {
+            self.spill.pop()
+        }
     }
 }
