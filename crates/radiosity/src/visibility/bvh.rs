@@ -14,6 +14,12 @@
 //!   `1 + 2 gamma(3)` (Ize 2013) so the box test is conservative. The slab distances use
 //!   `mul_add` (one rounding instead of two: still inside that bound); on an x86_64 CPU without
 //!   FMA (portable path) that is a library call, slow but correct.
+//! - Closest hit (`traverse_closest`): near-to-far. The node test also returns the 8 entry
+//!   distances; hit leaf triangles are tested at once (a leaf whose entry lies beyond the hit
+//!   found so far is skipped), then the hit internal children still in range are sorted on
+//!   (distance, node) keys packed in a u64; the nearest is visited next and the others pushed
+//!   far first, each culled on pop when a later hit lies in front of it. No id loads when
+//!   nothing is ignored. Any hit keeps the CWBVH octant order over (base, bits) groups.
 //! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis.
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
@@ -151,15 +157,102 @@ impl Bvh {
         if self.nodes.is_empty() {
             return None;
         }
-        let ig = [ignore, ignore];
         match r.kz {
-            0 => self.traverse::<0, false>(r, ig),
-            1 => self.traverse::<1, false>(r, ig),
-            _ => self.traverse::<2, false>(r, ig),
+            0 => self.traverse_closest::<0>(r, ignore),
+            1 => self.traverse_closest::<1>(r, ignore),
+            _ => self.traverse_closest::<2>(r, ignore),
         }
     }
 
-    /// Any hit (`ANY`) or closest hit along `r`, skipping triangles whose id is in `ignore`.
+    /// Closest hit along `r`, skipping triangles with id `ignore`: near-to-far order. At each
+    /// node the hit leaf triangles are tested at once (shrinking `tmax`), then the hit internal
+    /// children still in range are sorted on their entry distance; the nearest is visited next,
+    /// the others are pushed far first with their entry distance and culled on pop when a hit
+    /// found since lies in front of them.
+    #[inline(always)]
+    fn traverse_closest<const KZ: usize>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+        let mut stack: Stack<u64> = Stack::new();
+        let mut best_p = u32::MAX;
+        let (mut best_u, mut best_v) = (0.0f32, 0.0f32);
+        let mut tmax = r.tmax;
+        let mut cur = 0u32;
+        'nodes: loop {
+            let node = &self.nodes[cur as usize];
+            let (lanes, tn) = node_dists(node, r, tmax);
+            let imask = node.imask as u32;
+            let mut leaves = lanes & !imask;
+            while leaves != 0 {
+                let i = leaves.trailing_zeros() as usize;
+                leaves &= leaves - 1;
+                if tn[i] > tmax * ROBUST {
+                    continue;
+                }
+                let meta = node.child_meta[i] as u32;
+                let first = node.primitive_base_idx + (meta & 31);
+                let count = (meta >> 5).count_ones();
+                for p in first..first + count {
+                    // With `ignore == NO_ID` nothing is skipped: no id load at all.
+                    if ignore != super::NO_ID && self.ids[p as usize] == ignore {
+                        continue;
+                    }
+                    if let Some((t, u, v)) = intersect_k::<KZ>(r, &self.tris[p as usize], tmax) {
+                        best_p = p;
+                        best_u = u;
+                        best_v = v;
+                        tmax = t;
+                    }
+                }
+            }
+            // Internal children still in range, as (entry distance bits << 32 | node index):
+            // distances are >= +0 and not NaN, so the u64 order is the distance order.
+            let cut = tmax * ROBUST;
+            let mut inner = lanes & imask;
+            let mut keys = [0u64; 8];
+            let mut k = 0usize;
+            while inner != 0 {
+                let i = inner.trailing_zeros();
+                inner &= inner - 1;
+                let d = tn[i as usize];
+                if d <= cut {
+                    let idx = node.child_base_idx + (imask & ((1u32 << i) - 1)).count_ones();
+                    keys[k] = ((d.to_bits() as u64) << 32) | idx as u64;
+                    k += 1;
+                }
+            }
+            if k > 0 {
+                // Insertion sort, descending (at most 8 keys, usually 1-3).
+                for a in 1..k {
+                    let x = keys[a];
+                    let mut b = a;
+                    while b > 0 && keys[b - 1] < x {
+                        keys[b] = keys[b - 1];
+                        b -= 1;
+                    }
+                    keys[b] = x;
+                }
+                for &key in &keys[..k - 1] {
+                    stack.push(key);
+                }
+                cur = keys[k - 1] as u32;
+                continue;
+            }
+            while let Some(key) = stack.pop() {
+                if f32::from_bits((key >> 32) as u32) <= tmax * ROBUST {
+                    cur = key as u32;
+                    continue 'nodes;
+                }
+            }
+            break;
+        }
+        (best_p != u32::MAX).then_some(LeafHit {
+            prim: best_p,
+            t: tmax,
+            u: best_u,
+            v: best_v,
+        })
+    }
+
+    /// Any hit (`ANY`; closest hit with `!ANY`, unused: see `traverse_closest`) along `r`, skipping triangles whose id is in `ignore`.
     #[inline(always)]
     fn traverse<const KZ: usize, const ANY: bool>(
         &self,
@@ -356,6 +449,61 @@ fn mn(a: f32, b: f32) -> f32 {
     }
 }
 
+/// The 8 children of `node` against `r` up to `tmax`: bit `i` of the mask is set when child `i`
+/// (storage order) is hit, and `tn[i]` is its entry distance (>= +0, never NaN where hit). The
+/// arithmetic is that of [`node_hitmask`].
+#[inline(always)]
+fn node_dists(node: &CwBvhNode, r: &PreparedRay, tmax: f32) -> (u32, [f32; 8]) {
+    let e = [
+        f32::from_bits((node.e[0] as u32) << 23),
+        f32::from_bits((node.e[1] as u32) << 23),
+        f32::from_bits((node.e[2] as u32) << 23),
+    ];
+    let ai = [e[0] * r.inv[0], e[1] * r.inv[1], e[2] * r.inv[2]];
+    let ao = [
+        (node.p.x - r.o[0]) * r.inv[0],
+        (node.p.y - r.o[1]) * r.inv[1],
+        (node.p.z - r.o[2]) * r.inv[2],
+    ];
+    let (nx, fx) = if r.inv[0] < 0.0 {
+        (&node.child_max_x, &node.child_min_x)
+    } else {
+        (&node.child_min_x, &node.child_max_x)
+    };
+    let (ny, fy) = if r.inv[1] < 0.0 {
+        (&node.child_max_y, &node.child_min_y)
+    } else {
+        (&node.child_min_y, &node.child_max_y)
+    };
+    let (nz, fz) = if r.inv[2] < 0.0 {
+        (&node.child_max_z, &node.child_min_z)
+    } else {
+        (&node.child_min_z, &node.child_max_z)
+    };
+    let mut tn = [0.0f32; 8];
+    let mut hm = 0u32;
+    for i in 0..8 {
+        let n = mx(
+            mx(
+                (nx[i] as f32).mul_add(ai[0], ao[0]),
+                (ny[i] as f32).mul_add(ai[1], ao[1]),
+            ),
+            mx((nz[i] as f32).mul_add(ai[2], ao[2]), 0.0),
+        );
+        let f = mn(
+            mn(
+                (fx[i] as f32).mul_add(ai[0], ao[0]),
+                (fy[i] as f32).mul_add(ai[1], ao[1]),
+            ),
+            mn((fz[i] as f32).mul_add(ai[2], ao[2]), tmax),
+        ) * ROBUST;
+        tn[i] = n;
+        hm |= ((n <= f) as u32) << i;
+    }
+    // An empty slot (meta 0) that happens to be hit reads as a leaf of 0 triangles.
+    (hm, tn)
+}
+
 /// Hit mask of the 8 children of `node` (CWBVH encoding: internal children in the high byte by
 /// traversal priority, leaf triangles in the low 24 bits).
 #[inline(always)]
@@ -469,13 +617,13 @@ fn detect_simd() -> bool {
 
 /// Traversal stack: 32 entries inline (left uninitialised), spilling to a heap `Vec` (allocated
 /// only when used). `n` counts all entries; entries `32..` live in `spill`.
-struct Stack {
-    a: [std::mem::MaybeUninit<(u32, u32)>; 32],
+struct Stack<T: Copy = (u32, u32)> {
+    a: [std::mem::MaybeUninit<T>; 32],
     n: usize,
-    spill: Vec<(u32, u32)>,
+    spill: Vec<T>,
 }
 
-impl Stack {
+impl<T: Copy> Stack<T> {
     #[inline(always)]
     fn new() -> Self {
         Stack {
@@ -486,7 +634,7 @@ impl Stack {
     }
 
     #[inline(always)]
-    fn push(&mut self, v: (u32, u32)) {
+    fn push(&mut self, v: T) {
         if self.n < 32 {
             self.a[self.n] = std::mem::MaybeUninit::new(v);
         } else {
@@ -496,7 +644,7 @@ impl Stack {
     }
 
     #[inline(always)]
-    fn pop(&mut self) -> Option<(u32, u32)> {
+    fn pop(&mut self) -> Option<T> {
         if self.n == 0 {
             return None;
         }
