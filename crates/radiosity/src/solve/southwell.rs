@@ -61,6 +61,15 @@
 
 use std::borrow::Cow;
 
+/// Shots per batch when columns are computed on demand: the batch's columns are computed in
+/// parallel, then applied in one pass. Fixed (not one per thread) so the result does not depend
+/// on the thread count. Measured on the Cornell box, 10,000 elements, hemicube res 128, to 1%
+/// unshot, 2 threads, quiet: batches of 2 / 4 / 8 / 16 / 32 / 64 / 128 / 256 shots took
+/// 7.3-7.5 / 7.0 / 6.5-6.7 / 6.4 / 6.0 / 6.1 / 6.1 / 6.3 s (user CPU 12.3 s at 2, 11.7 s at 32:
+/// the shot count barely moves, the two threads wait less for each other); object means differ
+/// from batches of 2 by at most 0.06% at 32 and 0.25% at 64 (the tolerance is 1% unshot).
+pub const ON_DEMAND_BATCH: usize = 32;
+
 /// Overrelaxation the CLI uses for Southwell unless `--overrelaxation` says otherwise: the
 /// factor that saved the most shots on the Cornell box (module header).
 pub const DEFAULT_OVERRELAXATION: f64 = 1.15;
@@ -330,13 +339,13 @@ impl Solver for Southwell<'_> {
     }
 
     fn step(&mut self) -> Result<()> {
-        // Shots in batches of one per thread when the columns are computed on demand (a
+        // Shots in batches of `ON_DEMAND_BATCH` when the columns are computed on demand (a
         // hemicube each): the batch's columns come in parallel. A stored matrix gives columns
         // cheaply, so it keeps strict one-at-a-time Southwell order.
         let batch = if self.transport.dense().is_some() {
             1
         } else {
-            rayon::current_num_threads()
+            ON_DEMAND_BATCH
         };
         let start = self.shots;
         while self.shots - start < self.shots_per_step {
