@@ -451,7 +451,10 @@ fn mn(a: f32, b: f32) -> f32 {
 
 /// The 8 children of `node` against `r` up to `tmax`: bit `i` of the mask is set when child `i`
 /// (storage order) is hit, and `tn[i]` is its entry distance (>= +0, never NaN where hit). The
-/// arithmetic is that of [`node_hitmask`].
+/// arithmetic is that of [`node_hitmask`]. The slab decoding is written out in both on purpose:
+/// a shared helper (decoded planes in a struct, one interval function) measured 12-30% slower
+/// closest hits on the icosphere bench (11.1 -> 9.7 / 7.9 Mrays/s), the loops no longer
+/// vectorising the same way.
 #[inline(always)]
 fn node_dists(node: &CwBvhNode, r: &PreparedRay, tmax: f32) -> (u32, [f32; 8]) {
     let e = [
