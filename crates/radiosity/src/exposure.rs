@@ -60,7 +60,7 @@ pub fn exposed_fractions(mesh: &Mesh, occluders: &Visibility, seed: u64) -> Vec<
             let poly = mesh.polygon(crate::ids::ElementId::from(e));
             let n = mesh.normal[e];
             let s = mesh.surface[e].0;
-            let (u, v) = frame(n);
+            let (u, v) = geometry::tangent_frame(n);
             let mut rng = Rng::new(sampling::mix64(seed ^ (e as u64)));
             let mut pts = Vec::with_capacity(POINTS_PER_SIDE * POINTS_PER_SIDE);
             sampling::stratified_points(poly.vertices(), POINTS_PER_SIDE, &mut rng, &mut pts);
@@ -79,12 +79,6 @@ pub fn exposed_areas(area: &[f64], fraction: &[f64]) -> Vec<f64> {
         .zip(fraction)
         .map(|(&a, &x)| if x >= MIN_FRACTION { a * x } else { a })
         .collect()
-}
-
-fn frame(n: DVec3) -> (DVec3, DVec3) {
-    let a = if n.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
-    let u = n.cross(a).normalize();
-    (u, n.cross(u))
 }
 
 /// Whether every probe ray from `x` (on surface `s`, normal `n`, tangents `u`, `v`) first

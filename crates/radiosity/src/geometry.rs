@@ -29,6 +29,14 @@ pub fn normal(poly: &[DVec3]) -> DVec3 {
     vector_area(poly).normalize_or_zero()
 }
 
+/// Two unit tangents `(u, v)` completing the unit normal `n` to a right-handed frame
+/// (`u x v = n`), from the coordinate axis least aligned with `n`.
+pub fn tangent_frame(n: DVec3) -> (DVec3, DVec3) {
+    let helper = if n.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    let u = helper.cross(n).normalize();
+    (u, n.cross(u))
+}
+
 /// Area centroid of a planar polygon.
 pub fn centroid(poly: &[DVec3]) -> DVec3 {
     let n = poly.len();

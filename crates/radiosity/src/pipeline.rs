@@ -174,25 +174,7 @@ impl Solved {
     /// Area-mean radiosity of every object, hidden parts counted as black
     /// (`sum a_i b_i / sum A_i`).
     pub fn object_radiosity(&self) -> Vec<ObjectRadiosity> {
-        let k = self.mesh.objects.len();
-        let mut area = vec![0.0; k];
-        let mut power = vec![DVec3::ZERO; k];
-        for (e, be) in self.solution.b.iter().enumerate() {
-            let o = self.mesh.object(ElementId::from(e)).index();
-            area[o] += self.mesh.area[e];
-            power[o] += self.areas[e] * *be;
-        }
-        (0..k)
-            .map(|o| ObjectRadiosity {
-                name: self.mesh.objects[o].name.clone(),
-                area: area[o],
-                radiosity: if area[o] > 0.0 {
-                    (power[o] / area[o]).to_array()
-                } else {
-                    [0.0; 3]
-                },
-            })
-            .collect()
+        object_means(&self.mesh, &self.areas, &self.solution.b)
     }
 }
 
@@ -328,13 +310,19 @@ pub struct ObjectRadiosity {
 
 /// Area-mean radiosity of every object.
 pub fn object_radiosity(mesh: &Mesh, b: &[DVec3]) -> Vec<ObjectRadiosity> {
+    object_means(mesh, &mesh.area, b)
+}
+
+/// `sum_i w_i b_i / sum_i A_i` per object: the area mean when `w` is the element areas, hidden
+/// parts counted black when it is the exposed areas.
+fn object_means(mesh: &Mesh, weight: &[f64], b: &[DVec3]) -> Vec<ObjectRadiosity> {
     let k = mesh.objects.len();
     let mut area = vec![0.0; k];
     let mut power = vec![DVec3::ZERO; k];
     for (e, be) in b.iter().enumerate() {
         let o = mesh.object(ElementId::from(e)).index();
         area[o] += mesh.area[e];
-        power[o] += mesh.area[e] * *be;
+        power[o] += weight[e] * *be;
     }
     (0..k)
         .map(|o| ObjectRadiosity {

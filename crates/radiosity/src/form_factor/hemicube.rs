@@ -351,14 +351,6 @@ fn splitmix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// A fixed tangent frame for a unit normal.
-fn tangent_frame(n: DVec3) -> (DVec3, DVec3) {
-    let helper = if n.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
-    let u = helper.cross(n).normalize();
-    let v = n.cross(u);
-    (u, v)
-}
-
 impl Hemicube {
     /// Prepares hemicubes over `mesh`: copies the elements into tree order, builds the tree
     /// and the delta table.
@@ -455,7 +447,7 @@ impl Hemicube {
         if n_i.length_squared() < 0.5 {
             return stats; // degenerate element: it sends nothing
         }
-        let (mut u, mut v) = tangent_frame(n_i);
+        let (mut u, mut v) = crate::geometry::tangent_frame(n_i);
         if let Some(seed) = self.params.jitter {
             let h = splitmix64(seed ^ splitmix64(ii as u64));
             let angle = (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64) * 2.0 * PI;

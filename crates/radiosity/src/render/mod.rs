@@ -402,11 +402,7 @@ pub fn vertex_values_extrapolated(mesh: &Mesh, b: &[DVec3]) -> Result<Vec<DVec3>
             .get(range.start as usize)
             .copied()
             .unwrap_or(DVec3::Z);
-        let (t1, t2) = {
-            let a = if n.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
-            let u = n.cross(a).normalize();
-            (u, n.cross(u))
-        };
+        let (t1, t2) = crate::geometry::tangent_frame(n);
         let on_border = |p: DVec3| {
             (0..pv.len()).any(|k| {
                 let (a, c) = (pv[k], pv[(k + 1) % pv.len()]);
