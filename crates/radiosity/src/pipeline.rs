@@ -141,7 +141,7 @@ pub struct Timings {
     pub load: f64,
     /// Meshing.
     pub mesh: f64,
-    /// Building the ray-query structures.
+    /// Building the ray-query structures (and the exposed areas, which probe with them).
     pub bvh: f64,
     /// Form factors (0 when computed on demand inside the solve).
     pub form_factors: f64,

@@ -180,7 +180,6 @@ impl DirectLight {
     ) -> (DVec3, u64) {
         let mut h = DVec3::ZERO;
         let mut rays = 0u64;
-        let mut pts = Vec::with_capacity(self.samples().max(refine * refine));
         for (k, em) in self.emitters.iter().enumerate() {
             if em.surface == surface {
                 continue;
@@ -192,10 +191,15 @@ impl DirectLight {
             let mut rng = Rng::new(sampling::mix64(key ^ (k as u64).wrapping_mul(0x2545_f491)));
             let mut side = self.per_side;
             let v = loop {
-                pts.clear();
-                sampling::stratified_points(&em.poly, side, &mut rng, &mut pts);
                 let (mut seen, mut total, mut blocked) = (0.0, 0.0, 0usize);
-                for &y in &pts {
+                // `side x side` jittered strata, drawn in the order of
+                // `sampling::stratified_points`, without storing them.
+                let inv = 1.0 / side as f64;
+                for cell in 0..side * side {
+                    let (a, b) = ((cell / side) as f64, (cell % side) as f64);
+                    let u = (a + rng.next_f64()) * inv;
+                    let w = (b + rng.next_f64()) * inv;
+                    let y = sampling::point_on_polygon(&em.poly, u, w);
                     let d = y - x;
                     let w = n.dot(d).max(0.0) * (-em.normal.dot(d)).max(0.0);
                     if w <= 0.0 {

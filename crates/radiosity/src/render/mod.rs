@@ -41,7 +41,6 @@ use crate::visibility::{Hit, Ray, Visibility, NO_ID};
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 use std::f64::consts::PI;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// How radiosity is reconstructed over an element.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -170,7 +169,6 @@ pub fn render_with(
         direct,
         smooth: params.shading == Shading::Smooth,
         seed: params.seed,
-        rays: AtomicU64::new(0),
     };
     let strata = {
         let k = (spp as f64).sqrt().round() as usize;
@@ -180,6 +178,7 @@ pub fn render_with(
     let mut img = Image::new(w, h);
     let rows_per_batch = (BATCH_RAYS / (w * spp)).max(1);
     let mut rays: Vec<Ray> = Vec::new();
+    let mut shadow_rays = 0u64;
     let mut dirs: Vec<DVec3> = Vec::new();
     let mut hits: Vec<Option<Hit>> = Vec::new();
     let mut ignore: Vec<u32> = Vec::new();
@@ -226,11 +225,13 @@ pub fn render_with(
         vis.closest_hit_batch(&rays, &ignore, &mut hits);
         let out = &mut img.data[row0 * w..(row0 + rows) * w];
         let sig_out = &mut sig[row0 * w..(row0 + rows) * w];
-        out.par_iter_mut()
+        shadow_rays += out
+            .par_iter_mut()
             .zip(sig_out.par_iter_mut())
             .enumerate()
-            .for_each(|(p, (px, sg))| {
+            .map(|(p, (px, sg))| {
                 let mut sum = DVec3::ZERO;
+                let mut cast = 0u64;
                 let (mut lo, mut hi) = (u32::MAX, 0u32);
                 let mut flags = 0u8;
                 for s in p * spp..(p + 1) * spp {
@@ -240,13 +241,15 @@ pub fn render_with(
                     };
                     let surf = match hits[s] {
                         Some(hit) => {
-                            sum += shader.radiosity(
+                            let (b, r) = shader.radiosity(
                                 cam.origin,
                                 dirs[s],
                                 hit.id,
                                 (row0 * w * spp + s) as u64,
                                 refine,
                             );
+                            sum += b;
+                            cast += r;
                             mesh.surface[hit.id as usize].0
                         }
                         None => NO_ID,
@@ -256,7 +259,9 @@ pub fn render_with(
                 }
                 *sg = (lo, hi, flags);
                 *px = (sum / (spp as f64 * PI)).as_vec3().to_array();
-            });
+                cast
+            })
+            .sum::<u64>();
         progress.inc(rows as u64);
     }
     // Adaptive antialiasing: a pixel whose samples, or whose neighbours' samples, saw more than
@@ -266,77 +271,88 @@ pub fn render_with(
     // features that all of the pixel's own first samples missed.
     let edge_spp = params.edge_spp as usize;
     if edge_spp > spp {
-        img.data.par_iter_mut().enumerate().for_each(|(pix, px)| {
-            let (x, y) = (pix % w, pix / w);
-            let (lo0, hi0, _) = sig[pix];
-            let mut edge = lo0 != hi0;
-            let mut seen = 0u8;
-            for yy in y.saturating_sub(1)..(y + 2).min(h) {
-                for xx in x.saturating_sub(1)..(x + 2).min(w) {
-                    let (lo, hi, f) = sig[yy * w + xx];
-                    edge |= lo != lo0 || hi != hi0;
-                    seen |= f;
-                }
-            }
-            if !edge {
-                return;
-            }
-            // `count` stratified samples numbered from `first`: their sum, and whether they saw
-            // an emitter and something else (a light's border, where the contrast is largest).
-            let sample = |count: usize, first: usize| {
-                let k = (count as f64).sqrt().round() as usize;
-                let strata = (k * k == count).then_some(k);
-                let mut sum = DVec3::ZERO;
-                let (mut lit, mut other) = (false, false);
-                for s in 0..count {
-                    let (j1, j2) = (
-                        unit(params.seed, pix as u64, (first + s) as u64, 0),
-                        unit(params.seed, pix as u64, (first + s) as u64, 1),
-                    );
-                    let (ox, oy) = match strata {
-                        Some(k) => (
-                            ((s % k) as f64 + j1) / k as f64,
-                            ((s / k) as f64 + j2) / k as f64,
-                        ),
-                        None => (j1, j2),
-                    };
-                    let d = cam.direction(x as f64 + ox, y as f64 + oy).normalize();
-                    let ray = Ray {
-                        origin,
-                        dir: d.as_vec3(),
-                        tmax: f32::MAX,
-                    };
-                    match vis.closest_hit(&ray, NO_ID) {
-                        Some(hit) => {
-                            let key = ((pix * (1 << 20) + first + s) as u64) | (1 << 63);
-                            sum += shader.radiosity(cam.origin, d, hit.id, key, 0);
-                            if emissive[hit.id as usize] {
-                                lit = true;
-                            } else {
-                                other = true;
-                            }
-                        }
-                        None => other = true,
+        shadow_rays += img
+            .data
+            .par_iter_mut()
+            .enumerate()
+            .map(|(pix, px)| {
+                let (x, y) = (pix % w, pix / w);
+                let (lo0, hi0, _) = sig[pix];
+                let mut edge = lo0 != hi0;
+                let mut seen = 0u8;
+                for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                    for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                        let (lo, hi, f) = sig[yy * w + xx];
+                        edge |= lo != lo0 || hi != hi0;
+                        seen |= f;
                     }
                 }
-                (sum, lit && other)
-            };
-            // Near a light's border (an emitter and something else in the neighbourhood, or in
-            // the pixel's own edge samples) the pixel gets `LIGHT_BORDER_FACTOR` times more.
-            let (mut sum, mut light_border) = (DVec3::ZERO, seen == 3);
-            let mut count = edge_spp;
-            if !light_border {
-                (sum, light_border) = sample(edge_spp, spp);
-            }
-            if light_border {
-                count = edge_spp * LIGHT_BORDER_FACTOR;
-                sum = sample(count, spp + edge_spp).0;
-            }
-            *px = (sum / (count as f64 * PI)).as_vec3().to_array();
-        });
+                if !edge {
+                    return 0;
+                }
+                // `count` stratified samples numbered from `first`: their sum, and whether they saw
+                // an emitter and something else (a light's border, where the contrast is largest).
+                let sample = |count: usize, first: usize| {
+                    let k = (count as f64).sqrt().round() as usize;
+                    let strata = (k * k == count).then_some(k);
+                    let mut sum = DVec3::ZERO;
+                    let mut cast = 0u64;
+                    let (mut lit, mut other) = (false, false);
+                    for s in 0..count {
+                        let (j1, j2) = (
+                            unit(params.seed, pix as u64, (first + s) as u64, 0),
+                            unit(params.seed, pix as u64, (first + s) as u64, 1),
+                        );
+                        let (ox, oy) = match strata {
+                            Some(k) => (
+                                ((s % k) as f64 + j1) / k as f64,
+                                ((s / k) as f64 + j2) / k as f64,
+                            ),
+                            None => (j1, j2),
+                        };
+                        let d = cam.direction(x as f64 + ox, y as f64 + oy).normalize();
+                        let ray = Ray {
+                            origin,
+                            dir: d.as_vec3(),
+                            tmax: f32::MAX,
+                        };
+                        match vis.closest_hit(&ray, NO_ID) {
+                            Some(hit) => {
+                                let key = ((pix * (1 << 20) + first + s) as u64) | (1 << 63);
+                                let (b, r) = shader.radiosity(cam.origin, d, hit.id, key, 0);
+                                sum += b;
+                                cast += r;
+                                if emissive[hit.id as usize] {
+                                    lit = true;
+                                } else {
+                                    other = true;
+                                }
+                            }
+                            None => other = true,
+                        }
+                    }
+                    (sum, lit && other, cast)
+                };
+                // Near a light's border (an emitter and something else in the neighbourhood, or in
+                // the pixel's own edge samples) the pixel gets `LIGHT_BORDER_FACTOR` times more.
+                let (mut sum, mut light_border, mut cast) = (DVec3::ZERO, seen == 3, 0);
+                let mut count = edge_spp;
+                if !light_border {
+                    (sum, light_border, cast) = sample(edge_spp, spp);
+                }
+                if light_border {
+                    count = edge_spp * LIGHT_BORDER_FACTOR;
+                    let (s2, _, c2) = sample(count, spp + edge_spp);
+                    sum = s2;
+                    cast += c2;
+                }
+                *px = (sum / (count as f64 * PI)).as_vec3().to_array();
+                cast
+            })
+            .sum::<u64>();
     }
     progress.finish();
-    Ok((img, shader.rays.into_inner()))
+    Ok((img, shadow_rays))
 }
 
 /// Radiosity at every mesh vertex: the area-weighted mean of the elements that share it (0 for
@@ -502,21 +518,28 @@ struct Shader<'a> {
     direct: Option<&'a DirectLight>,
     smooth: bool,
     seed: u64,
-    rays: AtomicU64,
 }
 
 impl Shader<'_> {
     /// Radiosity seen along `dir` from `origin` on element `id`: black from behind. `key`
-    /// identifies the sample (seeds the light samples of the direct pass).
-    fn radiosity(&self, origin: DVec3, dir: DVec3, id: u32, key: u64, refine: usize) -> DVec3 {
+    /// identifies the sample (seeds the light samples of the direct pass). Also returns the
+    /// shadow rays that pass cast.
+    fn radiosity(
+        &self,
+        origin: DVec3,
+        dir: DVec3,
+        id: u32,
+        key: u64,
+        refine: usize,
+    ) -> (DVec3, u64) {
         let e = id as usize;
         if e >= self.mesh.len() {
-            return DVec3::ZERO;
+            return (DVec3::ZERO, 0);
         }
         let n = self.mesh.normal[e];
         let cos = n.dot(dir);
         if cos >= 0.0 {
-            return DVec3::ZERO;
+            return (DVec3::ZERO, 0);
         }
         let hit_point = || {
             let idx = self.mesh.elements[e];
@@ -527,14 +550,13 @@ impl Shader<'_> {
         };
         if let Some(dl) = self.direct {
             let key = crate::sampling::mix64(self.seed ^ crate::sampling::mix64(key));
-            let (b, rays) = dl.radiosity(self.mesh, e, hit_point(), self.smooth, key, refine);
-            self.rays.fetch_add(rays, Ordering::Relaxed);
-            return b;
+            return dl.radiosity(self.mesh, e, hit_point(), self.smooth, key, refine);
         }
-        match self.vertex_b {
+        let b = match self.vertex_b {
             None => self.b[e],
             Some(vb) => interpolate(self.mesh, vb, e, hit_point()),
-        }
+        };
+        (b, 0)
     }
 }
 
