@@ -5,7 +5,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use glam::DVec3;
-use radiosity::form_factor::hemicube::{Culling, Hemicube, HemicubeParams, RowStats};
+use radiosity::form_factor::hemicube::{Culling, Hemicube, HemicubeParams, Raster, RowStats};
 use radiosity::form_factor::FormFactorMethod;
 use radiosity::ids::{MaterialId, ObjectId};
 use radiosity::progress::NoProgress;
@@ -55,13 +55,19 @@ fn box_grid(k: usize) -> Scene {
 }
 
 fn stats_and_time(name: &str, mesh: &Mesh, res: usize) {
-    for culling in [Culling::None, Culling::Bvh] {
+    let modes = [
+        (Raster::Surfaces, Culling::None),
+        (Raster::Elements, Culling::None),
+        (Raster::Elements, Culling::Bvh),
+    ];
+    for (raster, culling) in modes {
         let hc = Hemicube::new(
             mesh,
             HemicubeParams {
                 res,
                 jitter: None,
                 culling,
+                raster,
             },
         )
         .unwrap();
@@ -75,7 +81,7 @@ fn stats_and_time(name: &str, mesh: &Mesh, res: usize) {
         }
         let dt = t.elapsed().as_secs_f64() / count as f64;
         println!(
-            "{name} n={} res={res} {culling:?}: per row: {:.0} nodes visited, {:.0} culled, \
+            "{name} n={} res={res} {raster:?} {culling:?}: per row: {:.0} nodes visited, {:.0} culled, \
              {:.0} elements tested, {:.0} behind/coplanar, {:.0} outside frusta, \
              {:.0} polygons rasterised, {:.0} pixels; {:.3} ms/row (1 thread)",
             mesh.len(),

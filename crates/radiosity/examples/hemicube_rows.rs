@@ -2,14 +2,14 @@
 //! that a rasteriser change leaves the rows as they were.
 //!
 //! `cargo run --release -p radiosity --example hemicube_rows -- ELEMENTS RES STRIDE [none|bvh]
-//! [--save FILE | --compare FILE]`
+//! [surfaces|elements] [--save FILE | --compare FILE]`
 //!
 //! Computes the rows of every `STRIDE`-th element and prints the culling counters, the time
 //! per row and a checksum. `--save` writes the rows (little-endian f32) to FILE; `--compare`
 //! reads such a file and prints how far the rows are from it (L1 over each row, and how many
 //! entries differ).
 
-use radiosity::form_factor::hemicube::{Culling, Hemicube, HemicubeParams, RowStats};
+use radiosity::form_factor::hemicube::{Culling, Hemicube, HemicubeParams, Raster, RowStats};
 use radiosity::testing::cornell_box;
 use radiosity::{ElementId, Mesh, MeshParams};
 use std::time::Instant;
@@ -21,6 +21,10 @@ fn main() {
     let culling = match args.get(4).map(String::as_str) {
         Some("none") => Culling::None,
         _ => Culling::Bvh,
+    };
+    let raster = match args.get(5).map(String::as_str) {
+        Some("elements") => Raster::Elements,
+        _ => Raster::Surfaces,
     };
     let flag = |name: &str| {
         args.iter()
@@ -35,6 +39,7 @@ fn main() {
             res,
             jitter: None,
             culling,
+            raster,
         },
     )
     .unwrap();
@@ -56,7 +61,7 @@ fn main() {
     let dt = t.elapsed().as_secs_f64();
     let c = rows.len() as f64;
     println!(
-        "n={n} res={res} {culling:?} rows={}: {:.3} ms/row; per row {:.0} elements tested, \
+        "n={n} res={res} {culling:?} {raster:?} rows={}: {:.3} ms/row; per row {:.0} elements tested, \
          {:.0} polygons, {:.0} pixels; checksum {checksum:.9}",
         rows.len(),
         1e3 * dt / c,

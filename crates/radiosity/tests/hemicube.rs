@@ -2,7 +2,7 @@
 //! an occluded pair against a fine numeric integration, and closed-box row sums.
 
 use glam::DVec3;
-use radiosity::form_factor::hemicube::{Culling, Hemicube, HemicubeParams};
+use radiosity::form_factor::hemicube::{Hemicube, HemicubeParams};
 use radiosity::form_factor::FormFactorMethod;
 use radiosity::ids::{MaterialId, ObjectId};
 use radiosity::scene::{Material, Object, Scene};
@@ -87,7 +87,7 @@ fn hemicube(mesh: &Mesh, res: usize, jitter: Option<u64>) -> Hemicube {
         HemicubeParams {
             res,
             jitter,
-            culling: Culling::Bvh,
+            ..Default::default()
         },
     )
     .unwrap()

@@ -40,21 +40,50 @@
 //! the plane depth `1/d` at the pixel centre (linear in the pixel indices, computed in `f64`,
 //! stored as `f32`), not an interpolated z.
 //!
+//! Polygons are clipped in 3-D against each face's frustum planes (`|x| <= d`, `|y| <= d`,
+//! and `y >= 0` on a side face, with `d` the depth along the face axis) plus a near plane
+//! before the perspective divide, so polygons that cross the base plane or pass beside the
+//! eye project correctly. Rows are independent, so [`FormFactorMethod::matrix`] runs them in
+//! parallel (rayon); one hemicube allocates nothing (pixel buffer, vertex codes and surface
+//! slots are thread local and reused).
+//!
+//! # Surfaces drawn whole (the default, [`Raster::Surfaces`])
+//!
+//! The mesher cuts every surface into a regular grid ([`crate::mesh::Grid`]), so there is no
+//! need to draw its elements one by one: the surface is drawn as one polygon (clipped as
+//! above), its pixels keep a surface slot instead of an element id, and when the row is read
+//! each such pixel is given the element its centre ray meets. A quad's grid lines of constant
+//! `u` are straight (the quad is planar), and the ray `r` meets line `u` when
+//! `r . (A(u) x D(u)) = 0` with `A(u)`, `D(u)` the line's ends on two opposite edges: a
+//! quadratic in `u` whose coefficients are linear in `r`, hence in the pixel column. Along a
+//! run of pixels of one row the cell is walked: the pixel is in cell `i` when lines `i` and
+//! `i + 1` lie on its two sides (signs of that quadratic, stepped by constant differences per
+//! pixel), so a pixel costs a few additions unless it crosses a grid line; the run's first
+//! pixel takes the root in closed form ([`strip`]). Triangle grids take the barycentric
+//! coordinates of the hit (one division per pixel). Ties on a grid line are decided by the
+//! sign test instead of the snapped-vertex rule, so rows differ from the element-by-element
+//! ones only in pixels whose centres lie within rounding of an element edge (Cornell box,
+//! 10k elements, res 128, 1,000 rows: 101 of 10 M entries differ, row L1 difference mean
+//! 1.8e-6, worst 2.7e-4; `hemicube_rows ... --compare`). A surface is drawn whole only when
+//! its elements are exactly those of its grid, vertex for vertex, and it is planar and
+//! convex; the elements of any other surface are drawn one by one as below. Back-facing
+//! surfaces need no lookup: their pixels are blocked.
+//!
+//! # Elements one by one ([`Raster::Elements`])
+//!
 //! Every mesh vertex is transformed into the hemicube's frame once per hemicube (vertices
 //! are shared by about four elements), classified by the face frusta that hold it, and
 //! snapped on the first of them. An element whose vertices all lie in one face's closed
 //! frustum (most of them) is rasterised on that face from those snapped vertices, with no
 //! clipping (on any other face it could only reach the shared border line, which holds no
-//! pixel centre). The others are clipped in 3-D against each face's frustum planes
-//! (`|x| <= d`, `|y| <= d`, and `y >= 0` on a side face, with `d` the depth along the face
-//! axis) plus a near plane before the perspective divide, so elements that cross the base
-//! plane or pass beside the eye project correctly. Rows are independent, so
-//! [`FormFactorMethod::matrix`] runs them in parallel (rayon); one hemicube allocates nothing
-//! (pixel buffer and vertex codes are thread local and reused).
+//! pixel centre). The others are clipped as above.
 //!
 //! # Culling
 //!
-//! Default [`Culling::None`]: every element is tested, from the codes of its vertices
+//! Surfaces drawn whole are culled whole, from the codes of their corners: behind the base
+//! plane of i (no corner above it), in its plane (its own surface and coplanar neighbours),
+//! or outside every face frustum. For elements drawn one by one:
+//! [`Culling::None`] (default): every element is tested, from the codes of its vertices
 //! (behind the base plane: no vertex above it; in the plane of i: skipped). [`Culling::Bvh`]
 //! walks a bounding-volume hierarchy over the element bounds (our own binary tree, median
 //! split, leaves of up to 4 elements): for every node the 13 half-spaces that bound the five
@@ -69,11 +98,17 @@
 //! [`HemicubeParams`]: `res` (even, 2..=4096, default 128), `jitter` (default `None`: every
 //! hemicube has the same orientation about the normal; `Some(seed)` rotates the hemicube of
 //! each element by a pseudo-random angle, see below), `culling` (default [`Culling::None`];
-//! [`Culling::Bvh`] walks the tree).
+//! [`Culling::Bvh`] walks the tree), `raster` (default [`Raster::Surfaces`]).
 //!
 //! # Cost
 //!
-//! Per row: one pass over the mesh vertices (transform, classify, snap), a few dozen
+//! Surfaces drawn whole, per row: a few dozen polygons clipped and filled (their bounding
+//! boxes of pixel centres), and `3 res^2` pixel reads, with a few additions per pixel a
+//! surface won to find its element. Cornell box, 10k elements, res 128: 5.36 M instructions
+//! per row (callgrind as below), 35 polygons and 64k pixels tested; 0.38 vs 0.73 ms per row
+//! on one core for elements one by one (`hemicube_rows 10000 128 10 none surfaces|elements`).
+//!
+//! Elements one by one, per row: one pass over the mesh vertices (transform, classify, snap), a few dozen
 //! operations per element to cull it or gather its snapped vertices, a small setup per
 //! polygon (bounding box, orientation, edge functions), a few integer operations per pixel
 //! centre of its bounding box (each gets a masked depth write, no branch), and `3 res^2`
@@ -131,7 +166,7 @@
 use crate::error::{Error, Result};
 use crate::form_factor::FormFactorMethod;
 use crate::ids::ElementId;
-use crate::mesh::Mesh;
+use crate::mesh::{Grid, Mesh};
 use glam::DVec3;
 use std::cell::RefCell;
 use std::f64::consts::PI;
@@ -149,6 +184,20 @@ pub enum Culling {
     Bvh,
 }
 
+/// What the rasteriser draws.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Raster {
+    /// Every surface meshed as a grid ([`crate::mesh::Grid`]) is drawn as one polygon, and the
+    /// pixels it wins are mapped to its elements at the end, from where the pixel's centre
+    /// ray meets the surface (module header, "Surfaces"). Elements of other surfaces are
+    /// drawn one by one. The default: half the instructions per row on the Cornell box
+    /// (5.4 vs 10.5 M at 10k elements, res 128).
+    #[default]
+    Surfaces,
+    /// Every element is drawn as its own polygon (with [`Culling`]).
+    Elements,
+}
+
 /// Parameters of the hemicube.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct HemicubeParams {
@@ -157,8 +206,10 @@ pub struct HemicubeParams {
     /// `Some(seed)`: rotate each element's hemicube about its normal by a pseudo-random angle
     /// (a remedy for aliasing). `None`: fixed orientation.
     pub jitter: Option<u64>,
-    /// Culling strategy.
+    /// Culling strategy of the elements drawn one by one.
     pub culling: Culling,
+    /// Surfaces whole, or every element on its own.
+    pub raster: Raster,
 }
 
 impl Default for HemicubeParams {
@@ -167,6 +218,7 @@ impl Default for HemicubeParams {
             res: 128,
             jitter: None,
             culling: Culling::None,
+            raster: Raster::Surfaces,
         }
     }
 }
@@ -184,7 +236,7 @@ pub struct RowStats {
     pub culled_behind: u64,
     /// Elements skipped because they touch no face frustum.
     pub culled_frustum: u64,
-    /// (element, face) pairs clipped and rasterised.
+    /// (element or surface, face) pairs clipped and rasterised.
     pub polygons_rasterised: u64,
     /// Pixel depth tests: the pixels in the bounding boxes of the rasterised polygons (each
     /// gets a depth test, masked to nothing outside the polygon).
@@ -223,6 +275,346 @@ impl Elem {
     }
 }
 
+/// A surface drawn whole ([`Raster::Surfaces`]): its grid and the corners and plane of the
+/// polygon the grid covers.
+#[derive(Clone, Copy, Debug)]
+struct SurfaceRec {
+    /// Corner vertices (indices into the vertex array), `len` of them.
+    corners: [u32; 4],
+    len: u32,
+    /// The surface's first element and element count.
+    first: u32,
+    count: u32,
+    grid: Grid,
+    normal: DVec3,
+    /// `normal . corner`.
+    offset: f64,
+}
+
+impl SurfaceRec {
+    /// Surface `s` of the mesh when it can be drawn whole: its elements are exactly those of
+    /// its [`Grid`] (vertex for vertex), it is planar (to `plane_eps`), convex, and its
+    /// elements face its way. `None` otherwise (its elements are then drawn one by one).
+    fn new(mesh: &Mesh, s: usize, plane_eps: f64) -> Option<SurfaceRec> {
+        let grid = *mesh.surface_grid.get(s)?;
+        let range = mesh.surface_elements.get(s)?.clone();
+        let (first, count) = (range.start, range.end.checked_sub(range.start)?);
+        let (corners, len) = grid.corners();
+        let nv = mesh.positions.len();
+        if count == 0
+            || count as usize != grid.elements()
+            || range.end as usize > mesh.len()
+            || corners[..len].iter().any(|&c| c as usize >= nv)
+        {
+            return None;
+        }
+        let expected = grid.element_vertices();
+        if mesh.elements[first as usize..range.end as usize] != expected[..] {
+            return None;
+        }
+        let p: Vec<DVec3> = corners[..len]
+            .iter()
+            .map(|&c| mesh.positions[c as usize])
+            .collect();
+        let normal = crate::geometry::normal(&p);
+        if normal.length_squared() <= 0.5 || !normal.is_finite() {
+            return None;
+        }
+        let offset = normal.dot(p[0]);
+        if p.iter()
+            .any(|q| (normal.dot(*q) - offset).abs() > plane_eps)
+        {
+            return None;
+        }
+        for k in 0..len {
+            let (a, b, c) = (p[(k + len - 1) % len], p[k], p[(k + 1) % len]);
+            if normal.dot((b - a).cross(c - b)) <= 0.0 {
+                return None;
+            }
+        }
+        if mesh.normal[range.start as usize..range.end as usize]
+            .iter()
+            .any(|n| n.dot(normal) < 1.0 - 1e-9)
+        {
+            return None;
+        }
+        Some(SurfaceRec {
+            corners,
+            len: len as u32,
+            first,
+            count,
+            grid,
+            normal,
+            offset,
+        })
+    }
+}
+
+/// A front-facing surface drawn whole in the current hemicube: how a pixel's centre ray `r`
+/// (local coordinates, from the centroid) finds its element.
+///
+/// Quad `L0 L1 L2 L3` (local corners): the grid line `u` runs from `A(u) = L0 + u (L1 - L0)`
+/// to `D(u) = L3 + u (L2 - L3)`, and the ray meets the surface on it when
+/// `r . (A(u) x D(u)) = 0`, a quadratic `alpha + beta u + gamma u^2` whose coefficients are
+/// `r` dotted with `k[0..3]` (`gamma = 0` for a parallelogram); `v` likewise with `k[3..6]`.
+/// Triangle `L0 L1 L2`, `e1 = L1 - L0`, `e2 = L2 - L0`: the barycentric coordinates of the
+/// hit are `a = -(r . L0 x e2) / (r . e1 x e2)` and `b = (r . L0 x e1) / (r . e1 x e2)`.
+///
+/// Along a run of pixels of one row that the surface won, a quad's cells are walked: the
+/// coefficients step linearly with the column, and the pixel is in cell `i` when the grid
+/// lines `i / nu` and `(i + 1) / nu` lie on its two sides (the sign of the quadratic at those
+/// `u`, `sigma` the sign it takes past the ray's own line); the cell moves only where the run
+/// crosses a grid line. [`strip`] (a square root) gives the first pixel's cell.
+#[derive(Clone, Copy, Debug)]
+struct Slot {
+    first: u32,
+    grid: Grid,
+    k: [DVec3; 6],
+    /// Quads: the sign of `beta + gamma` over the surface, for u and v.
+    sigma: [f64; 2],
+}
+
+impl Slot {
+    fn new(rec: &SurfaceRec, loc: &[DVec3; 4]) -> Slot {
+        let [l0, l1, l2, l3] = *loc;
+        let k = match rec.grid {
+            Grid::Quad { .. } => [
+                l0.cross(l3),
+                l0.cross(l2 - l3) + (l1 - l0).cross(l3),
+                (l1 - l0).cross(l2 - l3),
+                l0.cross(l1),
+                l0.cross(l2 - l1) + (l3 - l0).cross(l1),
+                (l3 - l0).cross(l2 - l1),
+            ],
+            Grid::Tri { .. } => {
+                let (e1, e2) = (l1 - l0, l2 - l0);
+                [
+                    l0.cross(e2),
+                    l0.cross(e1),
+                    e1.cross(e2),
+                    DVec3::ZERO,
+                    DVec3::ZERO,
+                    DVec3::ZERO,
+                ]
+            }
+        };
+        // The sign of f(1) - f(0) is the same at every point inside the surface (f(0) and
+        // f(1) keep theirs: the point stays on one side of each edge); take it at the centre.
+        let centre = 0.25 * (l0 + l1 + l2 + l3);
+        let sign = |x: f64| if x >= 0.0 { 1.0 } else { -1.0 };
+        Slot {
+            first: rec.first,
+            grid: rec.grid,
+            k,
+            sigma: [
+                sign((k[1] + k[2]).dot(centre)),
+                sign((k[4] + k[5]).dot(centre)),
+            ],
+        }
+    }
+
+    /// Adds the deltas of the pixels of `line` (with their deltas `dl`) that hold `id` from
+    /// the start on to their elements, clears them, and returns how many there were; `ray` is
+    /// the first pixel's centre ray, `dc` the step to the next column.
+    #[inline]
+    fn run(
+        &self,
+        ray: DVec3,
+        dc: DVec3,
+        id: u32,
+        line: &mut [u64],
+        dl: &[f32],
+        out: &mut [f32],
+    ) -> usize {
+        let Grid::Quad { nu, nv, .. } = self.grid else {
+            let mut n = 0;
+            let mut r = ray;
+            for (key, &d) in line.iter_mut().zip(dl) {
+                if *key as u32 != id {
+                    break;
+                }
+                *key = 0;
+                out[self.element(r)] += d;
+                r += dc;
+                n += 1;
+            }
+            return n;
+        };
+        let k = &self.k;
+        let coef = |m: usize| [k[m].dot(ray), k[m + 1].dot(ray), k[m + 2].dot(ray)];
+        let slope = |m: usize| [k[m].dot(dc), k[m + 1].dot(dc), k[m + 2].dot(dc)];
+        let mut u = Axis::new(coef(0), slope(0), nu, self.sigma[0]);
+        let mut v = Axis::new(coef(3), slope(3), nv, self.sigma[1]);
+        let (first, nu) = (self.first as usize, nu as usize);
+        let mut n = 0;
+        for (key, &d) in line.iter_mut().zip(dl) {
+            if *key as u32 != id {
+                break;
+            }
+            *key = 0;
+            out[first + v.cell() * nu + u.cell()] += d;
+            u.step();
+            v.step();
+            n += 1;
+        }
+        n
+    }
+
+    /// The element (mesh index) the ray `r` meets; clamped into the grid for rays that
+    /// rounding put just outside the surface.
+    #[inline]
+    fn element(&self, r: DVec3) -> usize {
+        let k = &self.k;
+        let local = match self.grid {
+            Grid::Quad { nu, nv, .. } => {
+                let i = strip(k[0].dot(r), k[1].dot(r), k[2].dot(r), nu);
+                let j = strip(k[3].dot(r), k[4].dot(r), k[5].dot(r), nv);
+                j * nu as usize + i
+            }
+            Grid::Tri { n, .. } => {
+                let nn = n as i64;
+                let s = n as f64 / k[2].dot(r);
+                let a = -k[0].dot(r) * s;
+                let b = k[1].dot(r) * s;
+                // (`as` truncates and saturates, NaN to 0; the clamps do the rest.)
+                let ib = (b as i64).clamp(0, nn - 1);
+                let ia = (a as i64).clamp(0, nn - 1 - ib);
+                let down = ia + ib + 1 < nn && (a - ia as f64) + (b - ib as f64) >= 1.0;
+                (2 * ib * nn - ib * ib + 2 * ia + down as i64) as usize
+            }
+        };
+        self.first as usize + local
+    }
+}
+
+/// The cell (of `cells` along a grid axis) whose strip holds the root in [0, 1] of
+/// `alpha + beta u + gamma u^2`. That polynomial changes sign between the two outer grid
+/// lines, so at the wanted root it turns to the sign of its value at 1 minus its value at 0,
+/// `sigma = sign(beta + gamma)`: the root is `(-beta + sigma sqrt(disc)) / (2 gamma)`, written
+/// `2 alpha / (-beta - sigma sqrt(disc))` (no cancellation when `gamma` is small, and exact
+/// for `gamma = 0`).
+#[inline]
+fn strip(alpha: f64, beta: f64, gamma: f64, cells: u32) -> usize {
+    let sigma = if beta + gamma >= 0.0 { 1.0 } else { -1.0 };
+    let disc = (beta * beta - 4.0 * alpha * gamma).max(0.0);
+    let u = 2.0 * alpha / (-beta - sigma * disc.sqrt());
+    ((u * cells as f64) as i64).clamp(0, cells as i64 - 1) as usize
+}
+
+/// One grid axis of a quad along a run of pixels: the cell `i` the current pixel is in, and
+/// `sigma f(u)` at the two grid lines around it (`f(u) = alpha + beta u + gamma u^2`, the
+/// coefficients linear along the run, so these values step by constant slopes). The grid line
+/// at `u` is behind the pixel (its cell is at or past the line) when `sigma f(u) <= 0`.
+struct Axis {
+    i: usize,
+    cells: usize,
+    inv: f64,
+    sigma: f64,
+    /// alpha, beta, gamma at the current pixel, and their steps per pixel.
+    a: [f64; 3],
+    da: [f64; 3],
+    /// `sigma f` at the line below cell i (-inf for the first cell) and above it (+inf for the
+    /// last), with their steps per pixel.
+    lo: f64,
+    dlo: f64,
+    hi: f64,
+    dhi: f64,
+}
+
+impl Axis {
+    #[inline]
+    fn new(a: [f64; 3], da: [f64; 3], cells: u32, sigma: f64) -> Axis {
+        let mut ax = Axis {
+            i: strip(a[0], a[1], a[2], cells),
+            cells: cells as usize,
+            inv: 1.0 / cells as f64,
+            sigma,
+            a,
+            da,
+            lo: 0.0,
+            dlo: 0.0,
+            hi: 0.0,
+            dhi: 0.0,
+        };
+        ax.settle();
+        ax
+    }
+
+    /// `sigma f` at grid line `k` for the current pixel, and its step per pixel.
+    #[inline]
+    fn line(&self, k: usize) -> (f64, f64) {
+        let u = k as f64 * self.inv;
+        let (a, da) = (&self.a, &self.da);
+        (
+            self.sigma * (a[0] + u * (a[1] + u * a[2])),
+            self.sigma * (da[0] + u * (da[1] + u * da[2])),
+        )
+    }
+
+    /// The current pixel's cell: while the line above is behind the pixel, one cell up (the
+    /// line above becomes the one below, value and all, so a move down cannot follow); then
+    /// likewise down.
+    #[inline]
+    fn cell(&mut self) -> usize {
+        while self.hi <= 0.0 {
+            self.i += 1;
+            (self.lo, self.dlo) = (self.hi, self.dhi);
+            (self.hi, self.dhi) = self.upper(self.i);
+        }
+        while self.lo > 0.0 {
+            self.i -= 1;
+            (self.hi, self.dhi) = (self.lo, self.dlo);
+            (self.lo, self.dlo) = self.lower(self.i);
+        }
+        self.i
+    }
+
+    /// The line below cell `i` (-inf below the first).
+    #[inline]
+    fn lower(&self, i: usize) -> (f64, f64) {
+        if i == 0 {
+            (f64::NEG_INFINITY, 0.0)
+        } else {
+            self.line(i)
+        }
+    }
+
+    /// The line above cell `i` (+inf above the last).
+    #[inline]
+    fn upper(&self, i: usize) -> (f64, f64) {
+        if i + 1 >= self.cells {
+            (f64::INFINITY, 0.0)
+        } else {
+            self.line(i + 1)
+        }
+    }
+
+    /// Walks from the first guess to the cell whose two lines bracket the current pixel and
+    /// sets `lo`, `hi`.
+    fn settle(&mut self) {
+        let mut i = self.i.min(self.cells - 1);
+        while i + 1 < self.cells && self.line(i + 1).0 <= 0.0 {
+            i += 1;
+        }
+        while i > 0 && self.line(i).0 > 0.0 {
+            i -= 1;
+        }
+        self.i = i;
+        (self.lo, self.dlo) = self.lower(i);
+        (self.hi, self.dhi) = self.upper(i);
+    }
+
+    /// To the next pixel of the run.
+    #[inline]
+    fn step(&mut self) {
+        for m in 0..3 {
+            self.a[m] += self.da[m];
+        }
+        self.lo += self.dlo;
+        self.hi += self.dhi;
+    }
+}
+
 /// A tree node: a box (centre, half extent) and either a leaf range or a right child.
 #[derive(Clone, Copy, Debug)]
 struct Node {
@@ -235,7 +627,10 @@ struct Node {
 }
 
 const LEAF_SIZE: usize = 4;
+/// Key bit: the pixel belongs to a back face (it blocks and counts for no element).
 const BACK: u32 = 1 << 31;
+/// Key bit: the rest of the key is a slot of [`Slot`]s (a surface drawn whole), not an element.
+const SURF: u32 = 1 << 30;
 const MAX_RES: usize = 4096;
 
 /// Hemicube form factors over one mesh.
@@ -252,6 +647,10 @@ pub struct Hemicube {
     /// The mesh's vertices (elements index them).
     positions: Vec<DVec3>,
     nodes: Vec<Node>,
+    /// The surfaces drawn whole ([`Raster::Surfaces`]).
+    surfaces: Vec<SurfaceRec>,
+    /// Elements (indices into `elems`) of the other surfaces, drawn one by one.
+    loose: Vec<u32>,
     /// Normalised deltas: top `res^2`, then sides +x, -x, +y, -y, `res^2/2` each.
     delta: Vec<f32>,
     raw_sum: f64,
@@ -310,6 +709,18 @@ fn outcode(x: f64, y: f64, z: f64) -> u16 {
     c
 }
 
+/// The face's (a, b, d) back to local (x, y, z): the inverse of [`to_face`].
+#[inline]
+fn from_face(f: usize, q: DVec3) -> DVec3 {
+    match f {
+        0 => q,
+        1 => DVec3::new(q.z, q.x, q.y),
+        2 => DVec3::new(-q.z, -q.x, q.y),
+        3 => DVec3::new(q.x, q.z, q.y),
+        _ => DVec3::new(-q.x, -q.z, q.y),
+    }
+}
+
 /// Local (x, y, z) to the face's (a, b, d): screen axes a, b and depth d.
 #[inline]
 fn to_face(f: usize, p: DVec3) -> DVec3 {
@@ -331,6 +742,8 @@ struct Scratch {
     code: Vec<u16>,
     /// Per mesh vertex: its snapped pixel coordinates on the face in bits 8-10 of its code.
     xy: Vec<[i32; 2]>,
+    /// The front-facing surfaces drawn whole in the current hemicube.
+    slots: Vec<Slot>,
 }
 
 // Bits of a vertex code: 0-4 the faces whose closed frustum holds the vertex (as in
@@ -355,7 +768,7 @@ impl Hemicube {
     /// Prepares hemicubes over `mesh`: copies the elements into tree order, builds the tree
     /// and the delta table.
     ///
-    /// Errors: `res` odd, below 2 or above 4096; a mesh of `2^31` elements or more.
+    /// Errors: `res` odd, below 2 or above 4096; a mesh of `2^30` elements or more.
     pub fn new(mesh: &Mesh, params: HemicubeParams) -> Result<Hemicube> {
         let res = params.res;
         if res < 2 || res % 2 != 0 || res > MAX_RES {
@@ -364,12 +777,12 @@ impl Hemicube {
             )));
         }
         let n = mesh.len();
-        if n >= BACK as usize {
+        if n >= SURF as usize {
             return Err(Error::TooLarge {
                 what: format!("a hemicube item buffer over {n} elements"),
                 needed_mib: 0.0,
                 limit_mib: 0.0,
-                hint: "the hemicube holds at most 2^31 - 1 element ids; use fewer elements".into(),
+                hint: "the hemicube holds at most 2^30 - 1 element ids; use fewer elements".into(),
             });
         }
         let (delta, raw_sum) = delta_table(res);
@@ -399,6 +812,18 @@ impl Hemicube {
             |(lo, hi), p| (lo.min(*p), hi.max(*p)),
         );
         let diag = if n > 0 { (hi - lo).length() } else { 1.0 };
+        let plane_eps = 1e-9 * diag.max(f64::MIN_POSITIVE);
+        let surfaces: Vec<SurfaceRec> = (0..mesh.surface_elements.len())
+            .filter_map(|s| SurfaceRec::new(mesh, s, plane_eps))
+            .collect();
+        let mut whole = vec![false; n];
+        for rec in &surfaces {
+            let first = rec.first as usize;
+            whole[first..first + rec.count as usize].fill(true);
+        }
+        let loose = (0..n as u32)
+            .filter(|&e| !whole[elems[e as usize].id as usize])
+            .collect();
         Ok(Hemicube {
             params,
             n,
@@ -413,9 +838,11 @@ impl Hemicube {
             elems,
             positions: mesh.positions.clone(),
             nodes,
+            surfaces,
+            loose,
             delta,
             raw_sum,
-            plane_eps: 1e-9 * diag.max(f64::MIN_POSITIVE),
+            plane_eps,
         })
     }
 
@@ -463,11 +890,20 @@ impl Hemicube {
         let res = self.params.res;
         SCRATCH.with(|cell| {
             let mut scratch = cell.borrow_mut();
-            let Scratch { pixels, code, xy } = &mut *scratch;
+            let Scratch {
+                pixels,
+                code,
+                xy,
+                slots,
+            } = &mut *scratch;
             if pixels.len() != 3 * res * res {
                 *pixels = vec![0u64; 3 * res * res];
             }
-            self.project_vertices(&frame, code, xy);
+            slots.clear();
+            let whole = self.params.raster == Raster::Surfaces;
+            if !whole || !self.loose.is_empty() {
+                self.project_vertices(&frame, code, xy);
+            }
             let mut ctx = Ctx {
                 fr: &frame,
                 skip: ii,
@@ -476,25 +912,135 @@ impl Hemicube {
                 xy,
                 stats: &mut stats,
             };
-            match self.params.culling {
-                Culling::Bvh => self.walk(&mut ctx),
-                Culling::None => {
-                    for e in 0..self.elems.len() {
-                        self.element(&mut ctx, e, (1 << FACES) - 1);
+            if whole {
+                for rec in &self.surfaces {
+                    self.surface(&mut ctx, rec, slots);
+                }
+                for &e in &self.loose {
+                    self.element(&mut ctx, e as usize, (1 << FACES) - 1);
+                }
+            } else {
+                match self.params.culling {
+                    Culling::Bvh => self.walk(&mut ctx),
+                    Culling::None => {
+                        for e in 0..self.elems.len() {
+                            self.element(&mut ctx, e, (1 << FACES) - 1);
+                        }
                     }
                 }
             }
-            for (key, &d) in pixels.iter_mut().zip(&self.delta) {
-                if *key != 0 {
-                    let id = *key as u32;
-                    if id & BACK == 0 {
-                        out[id as usize] += d;
+            if slots.is_empty() {
+                for (key, &d) in pixels.iter_mut().zip(&self.delta) {
+                    if *key != 0 {
+                        let id = *key as u32;
+                        if id & BACK == 0 {
+                            out[id as usize] += d;
+                        }
+                        *key = 0;
                     }
-                    *key = 0;
                 }
+            } else {
+                self.gather_surfaces(pixels, slots, out);
             }
         });
         stats
+    }
+
+    /// Reads the item buffer into the row and clears it, mapping the pixels of surfaces drawn
+    /// whole to their elements (from the ray through the pixel centre, in local coordinates).
+    fn gather_surfaces(&self, pixels: &mut [u64], slots: &[Slot], out: &mut [f32]) {
+        let res = self.params.res;
+        let step = 2.0 / res as f64;
+        for f in 0..FACES {
+            let (rows, oy, base) = face_layout(f, res);
+            let dc = from_face(f, DVec3::new(step, 0.0, 0.0));
+            let dr = from_face(f, DVec3::new(0.0, step, 0.0));
+            let o = from_face(f, DVec3::new(0.5 * step - 1.0, (0.5 - oy) * step, 1.0));
+            let face = &mut pixels[base..base + rows * res];
+            let deltas = &self.delta[base..base + rows * res];
+            for (r, (line, dl)) in face
+                .chunks_exact_mut(res)
+                .zip(deltas.chunks_exact(res))
+                .enumerate()
+            {
+                let start = o + r as f64 * dr;
+                let mut c = 0;
+                while c < res {
+                    let key = line[c];
+                    if key == 0 {
+                        c += 1;
+                        continue;
+                    }
+                    let id = key as u32;
+                    if id & SURF != 0 {
+                        // A run of pixels won by one surface.
+                        let ray = start + c as f64 * dc;
+                        c += slots[(id & !SURF) as usize].run(
+                            ray,
+                            dc,
+                            id,
+                            &mut line[c..],
+                            &dl[c..],
+                            out,
+                        );
+                        continue;
+                    }
+                    line[c] = 0;
+                    if id & BACK == 0 {
+                        out[id as usize] += dl[c];
+                    }
+                    c += 1;
+                }
+            }
+        }
+    }
+
+    /// Draws a surface whole (its grid elements are found per pixel when the row is read).
+    fn surface(&self, ctx: &mut Ctx, rec: &SurfaceRec, slots: &mut Vec<Slot>) {
+        let fr = ctx.fr;
+        let count = rec.count as u64;
+        ctx.stats.elements_tested += count;
+        let h = rec.offset - rec.normal.dot(fr.c);
+        let m = rec.len as usize;
+        let mut loc = [DVec3::ZERO; 4];
+        let (mut and_out, mut or_out, mut up) = (u16::MAX, 0u16, false);
+        for k in 0..m {
+            let p = local(fr, self.positions[rec.corners[k] as usize]);
+            let code = outcode(p.x, p.y, p.z);
+            and_out &= code;
+            or_out |= code;
+            up |= p.z > 0.0;
+            loc[k] = p;
+        }
+        if !up || h.abs() <= self.plane_eps {
+            ctx.stats.culled_behind += count;
+            return;
+        }
+        let front = h < 0.0;
+        let key = if front {
+            SURF | slots.len() as u32
+        } else {
+            BACK
+        };
+        let nl = DVec3::new(
+            fr.u.dot(rec.normal),
+            fr.v.dot(rec.normal),
+            fr.n.dot(rec.normal),
+        );
+        if !self.draw_clipped(
+            ctx,
+            &loc[..m],
+            and_out,
+            or_out,
+            (1 << FACES) - 1,
+            nl,
+            h,
+            key,
+        ) {
+            ctx.stats.culled_frustum += count;
+        } else if front {
+            slots.push(Slot::new(rec, &loc));
+        }
     }
 
     /// Every mesh vertex in the hemicube's frame, once per hemicube: its code and, when some
@@ -679,6 +1225,27 @@ impl Hemicube {
             or_out |= code;
             loc[k] = p;
         }
+        if !self.draw_clipped(ctx, &loc[..len], and_out, or_out, mask, nl, h, key_id) {
+            ctx.stats.culled_frustum += 1;
+        }
+    }
+
+    /// Draws a polygon given in local coordinates (with the AND and OR of its vertices'
+    /// [`outcode`]s) on every face in `mask` whose frustum it may touch, clipped where it
+    /// crosses the frustum; `nl` (local normal) and `h` give its plane. Returns whether some
+    /// face was tried.
+    #[allow(clippy::too_many_arguments)]
+    fn draw_clipped(
+        &self,
+        ctx: &mut Ctx,
+        loc: &[DVec3],
+        and_out: u16,
+        or_out: u16,
+        mask: u8,
+        nl: DVec3,
+        h: f64,
+        key: u32,
+    ) -> bool {
         let mut drawn = false;
         for f in 0..FACES {
             if mask & (1 << f) == 0 || and_out & FACE_PLANES[f] != 0 {
@@ -687,10 +1254,10 @@ impl Hemicube {
             drawn = true;
             ctx.stats.polygons_rasterised += 1;
             let mut poly = [DVec3::ZERO; 12];
-            for k in 0..len {
-                poly[k] = to_face(f, loc[k]);
+            for (q, &p) in poly.iter_mut().zip(loc) {
+                *q = to_face(f, p);
             }
-            let mut m = len;
+            let mut m = loc.len();
             if or_out & FACE_PLANES[f] != 0 {
                 m = clip_face(&mut poly, m, f != 0, 0.25 * h.abs());
                 if m < 3 {
@@ -703,11 +1270,9 @@ impl Hemicube {
                 (px[k], py[k]) = self.snap(f, poly[k]);
             }
             let nf = to_face(f, nl);
-            ctx.stats.pixels_tested += self.raster(f, &mut px, &mut py, m, nf, h, key_id, ctx.buf);
+            ctx.stats.pixels_tested += self.raster(f, &mut px, &mut py, m, nf, h, key, ctx.buf);
         }
-        if !drawn {
-            ctx.stats.culled_frustum += 1;
-        }
+        drawn
     }
 
     /// [`Self::raster`] for a triangle or quadrilateral, with less setup: orientation and
@@ -1417,6 +1982,7 @@ mod tests {
                     res: 32,
                     jitter: Some(3),
                     culling,
+                    raster: Raster::Elements,
                 },
             )
             .unwrap()
@@ -1433,6 +1999,93 @@ mod tests {
         eprintln!("{sa:?}\n{sb:?}");
         assert_eq!(sa.pixels_tested, sb.pixels_tested);
         assert!(sa.elements_tested < sb.elements_tested);
+    }
+
+    /// Rows of the Cornell box (trapezoids, non-parallelogram quads, triangle grids, back faces,
+    /// occluders) drawn surface by surface against element by element.
+    fn surfaces_vs_elements(mesh: &Mesh, res: usize, jitter: Option<u64>) -> (f64, f64) {
+        let mk = |raster| {
+            Hemicube::new(
+                mesh,
+                HemicubeParams {
+                    res,
+                    jitter,
+                    culling: Culling::None,
+                    raster,
+                },
+            )
+            .unwrap()
+        };
+        let (s, e) = (mk(Raster::Surfaces), mk(Raster::Elements));
+        let n = mesh.len();
+        let (mut rs, mut re) = (vec![0.0; n], vec![0.0; n]);
+        let (mut worst_l1, mut worst_sum) = (0.0f64, 0.0f64);
+        for i in (0..n).step_by(5) {
+            s.row(ElementId::from(i), &mut rs);
+            e.row(ElementId::from(i), &mut re);
+            let l1: f64 = rs.iter().zip(&re).map(|(a, b)| (a - b).abs() as f64).sum();
+            let sum = |r: &[f32]| r.iter().map(|&x| x as f64).sum::<f64>();
+            worst_l1 = worst_l1.max(l1);
+            worst_sum = worst_sum.max((sum(&rs) - sum(&re)).abs());
+        }
+        (worst_l1, worst_sum)
+    }
+
+    #[test]
+    fn surfaces_drawn_whole_give_the_element_rows() {
+        let mesh = Mesh::subdivide(&testing::cornell_box(), MeshParams::Elements(700)).unwrap();
+        let hc = Hemicube::new(&mesh, HemicubeParams::default()).unwrap();
+        assert_eq!(hc.surfaces.len(), mesh.surface_elements.len());
+        assert!(hc.loose.is_empty());
+        for (res, jitter) in [(32, None), (64, Some(11))] {
+            let (l1, sum) = surfaces_vs_elements(&mesh, res, jitter);
+            eprintln!("res {res}: worst row L1 difference {l1:e}, row sum {sum:e}");
+            // Only pixel centres within rounding of an element edge may change hands (the
+            // two ways decide ties differently); a misplaced lookup would move whole deltas
+            // of ~1/res^2 on most rows.
+            assert!(l1 < 5e-4, "res {res}: {l1}");
+            assert!(sum < 1e-4, "res {res}: {sum}");
+        }
+    }
+
+    #[test]
+    fn surfaces_without_a_grid_are_drawn_element_by_element() {
+        let mut mesh = Mesh::subdivide(&testing::cornell_box(), MeshParams::Elements(300)).unwrap();
+        // One surface loses its grid record, another one's elements no longer match it.
+        mesh.surface_grid[0] = match mesh.surface_grid[1] {
+            crate::mesh::Grid::Quad { base, nu, nv } => crate::mesh::Grid::Quad {
+                base,
+                nu: nv,
+                nv: nu,
+            },
+            g => g,
+        };
+        mesh.surface_grid.truncate(mesh.surface_elements.len() - 1);
+        let p = HemicubeParams {
+            res: 32,
+            ..Default::default()
+        };
+        let hc = Hemicube::new(&mesh, p).unwrap();
+        let whole = mesh.surface_elements.len() - 2;
+        assert_eq!(hc.surfaces.len(), whole);
+        let e = Hemicube::new(
+            &mesh,
+            HemicubeParams {
+                raster: Raster::Elements,
+                ..p
+            },
+        )
+        .unwrap();
+        let last = mesh.surface_elements.last().unwrap().len() + mesh.surface_elements[0].len();
+        assert_eq!(hc.loose.len(), last);
+        let n = mesh.len();
+        let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+        for i in (0..n).step_by(3) {
+            hc.row(ElementId::from(i), &mut a);
+            e.row(ElementId::from(i), &mut b);
+            let l1: f32 = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum();
+            assert!(l1 < 2e-3, "row {i}: {l1}");
+        }
     }
 
     #[test]

@@ -32,6 +32,88 @@ pub enum MeshParams {
     Elements(usize),
 }
 
+/// How a surface was subdivided: its elements form a grid, stored row by row, so a point of the
+/// surface can be mapped to its element without a search (the hemicube does this per pixel).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Grid {
+    /// A quad `c0 c1 c2 c3` cut into `nu x nv` quads, bilinear in the corners: vertex `(i, j)`
+    /// (`u = i / nu` along `c0 -> c1`, `v = j / nv` along `c0 -> c3`) is
+    /// `base + j (nu + 1) + i`, and element `j nu + i` of the surface spans
+    /// `[i, i + 1] / nu x [j, j + 1] / nv`.
+    Quad {
+        /// Index of vertex `(0, 0)` in [`Mesh::positions`].
+        base: u32,
+        /// Columns (along `c0 -> c1`).
+        nu: u32,
+        /// Rows (along `c0 -> c3`).
+        nv: u32,
+    },
+    /// A triangle `c0 c1 c2` cut into `n^2` triangles: vertex `(a, b)` (`a + b <= n`) lies at
+    /// `c0 + a/n (c1 - c0) + b/n (c2 - c0)`; row `b` of cells holds, for `a` in `0..n - b`,
+    /// the triangle `(a, b) (a+1, b) (a, b+1)` and (when `a + b + 1 < n`) the triangle
+    /// `(a+1, b) (a+1, b+1) (a, b+1)`: surface element `2 b n - b^2 + 2 a` and the one after.
+    Tri {
+        /// Index of vertex `(0, 0)` in [`Mesh::positions`] (vertex `(a, b)` follows row by row).
+        base: u32,
+        /// Subdivisions per edge.
+        n: u32,
+    },
+}
+
+impl Grid {
+    /// The corner vertices (indices into [`Mesh::positions`]): 4 for a quad, 3 for a triangle.
+    pub fn corners(&self) -> ([u32; 4], usize) {
+        match *self {
+            Grid::Quad { base, nu, nv } => {
+                let row = nu + 1;
+                ([base, base + nu, base + nv * row + nu, base + nv * row], 4)
+            }
+            Grid::Tri { base, n } => {
+                let last = base + (n + 1) * (n + 2) / 2 - 1;
+                ([base, base + n, last, last], 3)
+            }
+        }
+    }
+
+    /// The vertex indices of its elements, in storage order (as [`Mesh::elements`] holds
+    /// them; [`NO_VERTEX`] fourth for a triangle).
+    pub fn element_vertices(&self) -> Vec<[u32; 4]> {
+        let mut out = Vec::with_capacity(self.elements());
+        match *self {
+            Grid::Quad { base, nu, nv } => {
+                let row = nu + 1;
+                for j in 0..nv {
+                    for i in 0..nu {
+                        let a = base + j * row + i;
+                        out.push([a, a + 1, a + row + 1, a + row]);
+                    }
+                }
+            }
+            Grid::Tri { base, n } => {
+                // Row b of vertices starts after b (n + 1) - b (b - 1) / 2 vertices.
+                let id = |a: u32, b: u32| base + b * (n + 1) - b * b.saturating_sub(1) / 2 + a;
+                for b in 0..n {
+                    for a in 0..(n - b) {
+                        out.push([id(a, b), id(a + 1, b), id(a, b + 1), NO_VERTEX]);
+                        if a + b + 1 < n {
+                            out.push([id(a + 1, b), id(a + 1, b + 1), id(a, b + 1), NO_VERTEX]);
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Number of elements.
+    pub fn elements(&self) -> usize {
+        match *self {
+            Grid::Quad { nu, nv, .. } => nu as usize * nv as usize,
+            Grid::Tri { n, .. } => n as usize * n as usize,
+        }
+    }
+}
+
 /// A small polygon (an element): 3 or 4 vertices.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Poly {
@@ -77,6 +159,8 @@ pub struct Mesh {
     pub surface_material: Vec<MaterialId>,
     /// Surface corner polygons (the unmeshed surfaces).
     pub surface_polys: Vec<Poly>,
+    /// Surface -> how it was subdivided (empty for a mesh built by other means).
+    pub surface_grid: Vec<Grid>,
     /// Materials (copied from the scene).
     pub materials: Vec<Material>,
     /// Objects (copied from the scene).
@@ -256,42 +340,33 @@ impl Mesh {
                 self.positions.push(p);
             }
         }
-        let row = nu as u32 + 1;
-        for j in 0..nv as u32 {
-            for i in 0..nu as u32 {
-                let a = base + j * row + i;
-                self.push_element([a, a + 1, a + row + 1, a + row], surface);
-            }
+        let grid = Grid::Quad {
+            base,
+            nu: nu as u32,
+            nv: nv as u32,
+        };
+        for idx in grid.element_vertices() {
+            self.push_element(idx, surface);
         }
+        self.surface_grid.push(grid);
     }
 
     fn push_tri_grid(&mut self, c: &[DVec3], n: usize, surface: SurfaceId) {
         let base = self.positions.len() as u32;
-        // Vertex (a, b), a + b <= n, at c0 + a/n (c1 - c0) + b/n (c2 - c0); row b holds n - b + 1.
-        let mut row_start = Vec::with_capacity(n + 2);
-        let mut count = 0u32;
+        // Vertex (a, b), a + b <= n, at c0 + a/n (c1 - c0) + b/n (c2 - c0), row by row.
         for b in 0..=n {
-            row_start.push(count);
             for a in 0..=(n - b) {
                 let p = c[0]
                     + (a as f64 / n as f64) * (c[1] - c[0])
                     + (b as f64 / n as f64) * (c[2] - c[0]);
                 self.positions.push(p);
-                count += 1;
             }
         }
-        let id = |a: usize, b: usize| base + row_start[b] + a as u32;
-        for b in 0..n {
-            for a in 0..(n - b) {
-                self.push_element([id(a, b), id(a + 1, b), id(a, b + 1), NO_VERTEX], surface);
-                if a + b + 1 < n {
-                    self.push_element(
-                        [id(a + 1, b), id(a + 1, b + 1), id(a, b + 1), NO_VERTEX],
-                        surface,
-                    );
-                }
-            }
+        let grid = Grid::Tri { base, n: n as u32 };
+        for idx in grid.element_vertices() {
+            self.push_element(idx, surface);
         }
+        self.surface_grid.push(grid);
     }
 }
 
@@ -426,6 +501,45 @@ mod tests {
         assert_eq!(mesh.positions.len(), 21);
         assert!((mesh.total_area() - 6.0).abs() < 1e-12);
         assert!(mesh.normal.iter().all(|n| (*n - DVec3::Z).length() < 1e-12));
+    }
+
+    #[test]
+    fn grids_describe_the_elements() {
+        let scene = testing::cornell_box();
+        let mesh = Mesh::subdivide(&scene, MeshParams::Elements(2000)).unwrap();
+        assert_eq!(mesh.surface_grid.len(), mesh.surface_elements.len());
+        let mut tris = 0;
+        for (s, grid) in mesh.surface_grid.iter().enumerate() {
+            let range = mesh.surface_elements[s].clone();
+            assert_eq!(grid.elements(), range.len());
+            let expected = grid.element_vertices();
+            assert_eq!(
+                &mesh.elements[range.start as usize..range.end as usize],
+                &expected[..]
+            );
+            // The grid's corners are the surface's corners, exactly.
+            let (corners, len) = grid.corners();
+            assert_eq!(len, mesh.surface_polys[s].len);
+            for k in 0..len {
+                assert_eq!(
+                    mesh.positions[corners[k] as usize],
+                    mesh.surface_polys[s].v[k]
+                );
+            }
+            if let Grid::Tri { n, .. } = *grid {
+                tris += 1;
+                // Element 2 b n - b^2 + 2 a is the upright triangle of cell (a, b).
+                let (a, b) = (n as usize / 2, n as usize / 3);
+                let e = range.start as usize + 2 * b * n as usize - b * b + 2 * a;
+                let p = mesh.positions[mesh.elements[e][0] as usize];
+                let c = &mesh.surface_polys[s].v;
+                let want = c[0]
+                    + (a as f64 / n as f64) * (c[1] - c[0])
+                    + (b as f64 / n as f64) * (c[2] - c[0]);
+                assert!(p.distance(want) < 1e-9, "{p} vs {want}");
+            }
+        }
+        assert!(tris > 0, "the Cornell red wall is two triangles");
     }
 
     #[test]
