@@ -47,7 +47,7 @@
 //! parallel (rayon); one hemicube allocates nothing (pixel buffer, vertex codes and surface
 //! slots are thread local and reused).
 //!
-//! # Surfaces drawn whole (the default, [`Raster::Surfaces`])
+//! # Surfaces drawn whole ([`Raster::Surfaces`], the default on fine meshes)
 //!
 //! The mesher cuts every surface into a regular grid ([`crate::mesh::Grid`]), so there is no
 //! need to draw its elements one by one: the surface is drawn as one polygon (clipped as
@@ -98,15 +98,31 @@
 //! [`HemicubeParams`]: `res` (even, 2..=4096, default 128), `jitter` (default `None`: every
 //! hemicube has the same orientation about the normal; `Some(seed)` rotates the hemicube of
 //! each element by a pseudo-random angle, see below), `culling` (default [`Culling::None`];
-//! [`Culling::Bvh`] walks the tree), `raster` (default [`Raster::Surfaces`]).
+//! [`Culling::Bvh`] walks the tree), `raster` (default [`Raster::Auto`]: surfaces whole from
+//! [`AUTO_ELEMENTS_PER_PIXEL`] `res^2` elements on, about 2,600 at res 128).
 //!
 //! # Cost
 //!
 //! Surfaces drawn whole, per row: a few dozen polygons clipped and filled (their bounding
 //! boxes of pixel centres), and `3 res^2` pixel reads, with a few additions per pixel a
-//! surface won to find its element. Cornell box, 10k elements, res 128: 5.36 M instructions
-//! per row (callgrind as below), 35 polygons and 64k pixels tested; 0.38 vs 0.73 ms per row
-//! on one core for elements one by one (`hemicube_rows 10000 128 10 none surfaces|elements`).
+//! surface won to find its element: about 100 instructions per hemicube pixel whatever the
+//! mesh. Elements one by one: about 60 per pixel plus ~760 per element. Cornell box,
+//! M instructions per row (callgrind as below, `hemicube_rows N RES STRIDE none
+//! surfaces|elements`):
+//!
+//! | elements | res | surfaces whole | one by one |
+//! |---|---|---|---|
+//! | 500 | 64 | 1.37 | 1.27 |
+//! | 1,000 | 64 | 1.41 | 1.70 |
+//! | 2,000 | 64 | 1.48 | 2.59 |
+//! | 1,000 | 128 | 4.93 | 3.70 |
+//! | 4,000 | 128 | 5.12 | 6.27 |
+//! | 10,000 | 128 | 5.29 | 10.5 |
+//! | 10,000 | 256 | 18.98 | 18.90 |
+//!
+//! hence [`Raster::Auto`] switches at [`AUTO_ELEMENTS_PER_PIXEL`] `res^2` elements. At 10k
+//! elements, res 128: 35 polygons and 64k pixels tested per row, 0.36 vs 0.73 ms per row on
+//! one core (`hemicube_rows 10000 128 10 none surfaces|elements`).
 //!
 //! Elements one by one, per row: one pass over the mesh vertices (transform, classify, snap), a few dozen
 //! operations per element to cull it or gather its snapped vertices, a small setup per
@@ -187,16 +203,25 @@ pub enum Culling {
 /// What the rasteriser draws.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Raster {
+    /// [`Raster::Surfaces`] when the mesh has at least [`AUTO_ELEMENTS_PER_PIXEL`] `res^2`
+    /// elements, else [`Raster::Elements`]: the first costs about the same per row whatever
+    /// the mesh (it works per pixel), the second grows with the element count (module header,
+    /// "Cost"). The default.
+    #[default]
+    Auto,
     /// Every surface meshed as a grid ([`crate::mesh::Grid`]) is drawn as one polygon, and the
     /// pixels it wins are mapped to its elements at the end, from where the pixel's centre
     /// ray meets the surface (module header, "Surfaces"). Elements of other surfaces are
-    /// drawn one by one. The default: half the instructions per row on the Cornell box
-    /// (5.4 vs 10.5 M at 10k elements, res 128).
-    #[default]
+    /// drawn one by one. Half the instructions per row on the Cornell box at 10k elements,
+    /// res 128 (5.3 vs 10.5 M).
     Surfaces,
     /// Every element is drawn as its own polygon (with [`Culling`]).
     Elements,
 }
+
+/// [`Raster::Auto`] draws surfaces whole from this many elements per top-face pixel on: where
+/// the two ways cost the same instructions per row on the Cornell box (module header, "Cost").
+pub const AUTO_ELEMENTS_PER_PIXEL: f64 = 0.16;
 
 /// Parameters of the hemicube.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -218,7 +243,7 @@ impl Default for HemicubeParams {
             res: 128,
             jitter: None,
             culling: Culling::None,
-            raster: Raster::Surfaces,
+            raster: Raster::Auto,
         }
     }
 }
@@ -510,9 +535,11 @@ struct Axis {
     cells: usize,
     inv: f64,
     sigma: f64,
-    /// alpha, beta, gamma at the current pixel, and their steps per pixel.
+    /// alpha, beta, gamma at the run's first pixel, and their steps per pixel.
     a: [f64; 3],
     da: [f64; 3],
+    /// Pixels from the run's first to the current one.
+    t: f64,
     /// `sigma f` at the line below cell i (-inf for the first cell) and above it (+inf for the
     /// last), with their steps per pixel.
     lo: f64,
@@ -531,6 +558,7 @@ impl Axis {
             sigma,
             a,
             da,
+            t: 0.0,
             lo: 0.0,
             dlo: 0.0,
             hi: 0.0,
@@ -545,9 +573,10 @@ impl Axis {
     fn line(&self, k: usize) -> (f64, f64) {
         let u = k as f64 * self.inv;
         let (a, da) = (&self.a, &self.da);
+        let slope = da[0] + u * (da[1] + u * da[2]);
         (
-            self.sigma * (a[0] + u * (a[1] + u * a[2])),
-            self.sigma * (da[0] + u * (da[1] + u * da[2])),
+            self.sigma * (a[0] + u * (a[1] + u * a[2]) + self.t * slope),
+            self.sigma * slope,
         )
     }
 
@@ -607,9 +636,7 @@ impl Axis {
     /// To the next pixel of the run.
     #[inline]
     fn step(&mut self) {
-        for m in 0..3 {
-            self.a[m] += self.da[m];
-        }
+        self.t += 1.0;
         self.lo += self.dlo;
         self.hi += self.dhi;
     }
@@ -647,7 +674,9 @@ pub struct Hemicube {
     /// The mesh's vertices (elements index them).
     positions: Vec<DVec3>,
     nodes: Vec<Node>,
-    /// The surfaces drawn whole ([`Raster::Surfaces`]).
+    /// Whether surfaces are drawn whole (the resolved [`Raster`]).
+    whole: bool,
+    /// The surfaces that can be drawn whole.
     surfaces: Vec<SurfaceRec>,
     /// Elements (indices into `elems`) of the other surfaces, drawn one by one.
     loose: Vec<u32>,
@@ -838,6 +867,11 @@ impl Hemicube {
             elems,
             positions: mesh.positions.clone(),
             nodes,
+            whole: match params.raster {
+                Raster::Surfaces => true,
+                Raster::Elements => false,
+                Raster::Auto => n as f64 >= AUTO_ELEMENTS_PER_PIXEL * (res * res) as f64,
+            },
             surfaces,
             loose,
             delta,
@@ -900,7 +934,7 @@ impl Hemicube {
                 *pixels = vec![0u64; 3 * res * res];
             }
             slots.clear();
-            let whole = self.params.raster == Raster::Surfaces;
+            let whole = self.whole;
             if !whole || !self.loose.is_empty() {
                 self.project_vertices(&frame, code, xy);
             }
