@@ -99,29 +99,29 @@
 //! hemicube has the same orientation about the normal; `Some(seed)` rotates the hemicube of
 //! each element by a pseudo-random angle, see below), `culling` (default [`Culling::None`];
 //! [`Culling::Bvh`] walks the tree), `raster` (default [`Raster::Auto`]: surfaces whole from
-//! [`AUTO_ELEMENTS_PER_PIXEL`] `res^2` elements on, about 2,600 at res 128).
+//! [`AUTO_ELEMENTS_PER_PIXEL`] `res^2` elements on, about 2,000 at res 128).
 //!
 //! # Cost
 //!
 //! Surfaces drawn whole, per row: a few dozen polygons clipped and filled (their bounding
 //! boxes of pixel centres), and `3 res^2` pixel reads, with a few additions per pixel a
-//! surface won to find its element: about 100 instructions per hemicube pixel whatever the
-//! mesh. Elements one by one: about 60 per pixel plus ~760 per element. Cornell box,
-//! M instructions per row (callgrind as below, `hemicube_rows N RES STRIDE none
-//! surfaces|elements`):
+//! surface won to find its element: about 90 instructions per hemicube pixel whatever the
+//! mesh. Elements one by one: about 60 per pixel plus ~750 per element. Polygons whose box is
+//! at least 8 pixels wide are filled span by span (the exact ends of each row's run from the
+//! edge functions), narrower ones pixel by pixel. Cornell box, M instructions per row
+//! (callgrind as below, `hemicube_rows N RES STRIDE none surfaces|elements`):
 //!
 //! | elements | res | surfaces whole | one by one |
 //! |---|---|---|---|
-//! | 500 | 64 | 1.37 | 1.27 |
-//! | 1,000 | 64 | 1.41 | 1.70 |
-//! | 2,000 | 64 | 1.48 | 2.59 |
-//! | 1,000 | 128 | 4.93 | 3.70 |
-//! | 4,000 | 128 | 5.12 | 6.27 |
-//! | 10,000 | 128 | 5.29 | 10.5 |
-//! | 10,000 | 256 | 18.98 | 18.90 |
+//! | 1,000 | 64 | 1.29 | 1.68 |
+//! | 1,000 | 128 | 4.34 | 3.46 |
+//! | 2,000 | 128 | 4.41 | 4.60 |
+//! | 10,000 | 128 | 4.64 | 10.37 |
+//! | 6,000 | 256 | 16.2 | 15.1 |
+//! | 10,000 | 256 | 16.0 | 18.4 |
 //!
 //! hence [`Raster::Auto`] switches at [`AUTO_ELEMENTS_PER_PIXEL`] `res^2` elements. At 10k
-//! elements, res 128: 35 polygons and 64k pixels tested per row, 0.36 vs 0.73 ms per row on
+//! elements, res 128: 35 polygons and 64k pixels tested per row, 0.34 vs 0.73 ms per row on
 //! one core (`hemicube_rows 10000 128 10 none surfaces|elements`).
 //!
 //! Elements one by one, per row: one pass over the mesh vertices (transform, classify, snap), a few dozen
@@ -212,8 +212,8 @@ pub enum Raster {
     /// Every surface meshed as a grid ([`crate::mesh::Grid`]) is drawn as one polygon, and the
     /// pixels it wins are mapped to its elements at the end, from where the pixel's centre
     /// ray meets the surface (module header, "Surfaces"). Elements of other surfaces are
-    /// drawn one by one. Half the instructions per row on the Cornell box at 10k elements,
-    /// res 128 (5.3 vs 10.5 M).
+    /// drawn one by one. 2.2x fewer instructions per row on the Cornell box at 10k elements,
+    /// res 128 (4.6 vs 10.4 M).
     Surfaces,
     /// Every element is drawn as its own polygon (with [`Culling`]).
     Elements,
@@ -221,7 +221,7 @@ pub enum Raster {
 
 /// [`Raster::Auto`] draws surfaces whole from this many elements per top-face pixel on: where
 /// the two ways cost the same instructions per row on the Cornell box (module header, "Cost").
-pub const AUTO_ELEMENTS_PER_PIXEL: f64 = 0.16;
+pub const AUTO_ELEMENTS_PER_PIXEL: f64 = 0.12;
 
 /// Parameters of the hemicube.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -1610,12 +1610,26 @@ fn first_edges<const N: usize, const M: usize>(edges: &[Edge; N]) -> [Edge; M] {
     out
 }
 
+/// Boxes at least this wide are filled span by span ([`fill_spans`]), narrower ones pixel by
+/// pixel with masked writes (cheaper for the 2 x 2 to 4 x 4 boxes of most elements).
+const SPAN_WIDTH: usize = 8;
+
 /// Depth-tests every pixel of the box whose centre is inside all `edges` (a masked write for
 /// every pixel of the box); returns the box's pixel count.
 #[inline]
 fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
-    let mut wrow = edges.map(|e| e.w);
+    if s.c1 - s.c0 >= SPAN_WIDTH {
+        fill_spans(edges, s, buf)
+    } else {
+        fill_pixels(edges, s, buf)
+    }
+}
+
+/// [`fill`] pixel by pixel: every edge function at every pixel of the box, a masked write.
+#[inline]
+fn fill_pixels<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
     let width = s.c1 - s.c0;
+    let mut wrow = edges.map(|e| e.w);
     let nrows = s.r1 - s.r0;
     // (Integer rows and columns convert to f64 exactly either way; through i64 it is one
     // instruction.)
@@ -1646,6 +1660,68 @@ fn fill<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u
         }
     }
     (nrows * width) as u64
+}
+
+/// [`fill`] for wide boxes: on each row the pixels inside a convex polygon are one run, whose
+/// ends follow from each edge function (linear along the row) exactly: the first column where
+/// it turns non-negative (rising edges) or the last where it still is (falling edges), from a
+/// floating-point estimate corrected in integers. The same pixels as the per-pixel test.
+#[inline(never)]
+fn fill_spans<const N: usize>(edges: &[Edge; N], s: &RasterSpan, buf: &mut [u64]) -> u64 {
+    let mut wrow = edges.map(|e| e.w);
+    let width = (s.c1 - s.c0) as i64;
+    let nrows = s.r1 - s.r0;
+    let first = s.d0 + s.c0 as i64 as f64 * s.dc;
+    let key = s.key as u64;
+    for r in s.r0..s.r1 {
+        let (mut lo, mut hi) = (0i64, width);
+        for (w, e) in wrow.iter().zip(edges) {
+            let (w, sx) = (*w, e.step_x);
+            if sx > 0 {
+                if w < 0 {
+                    // Smallest x with w + x sx >= 0.
+                    let mut x = ((-w) as f64 / sx as f64).ceil() as i64;
+                    while w + x * sx < 0 {
+                        x += 1;
+                    }
+                    while x > 0 && w + (x - 1) * sx >= 0 {
+                        x -= 1;
+                    }
+                    lo = lo.max(x);
+                }
+            } else if sx < 0 {
+                if w < 0 {
+                    hi = 0;
+                } else {
+                    // Largest x with w + x sx >= 0, plus one.
+                    let mut x = (w as f64 / -(sx as f64)).floor() as i64;
+                    while w + x * sx < 0 {
+                        x -= 1;
+                    }
+                    while w + (x + 1) * sx >= 0 {
+                        x += 1;
+                    }
+                    hi = hi.min(x + 1);
+                }
+            } else if w < 0 {
+                hi = 0;
+            }
+        }
+        if lo < hi {
+            let start = s.base + r * s.res + s.c0;
+            let line = &mut buf[start + lo as usize..start + hi as usize];
+            let mut depth = first + r as i64 as f64 * s.dr + lo as f64 * s.dc;
+            for slot in line {
+                let invd = (depth as f32).max(f32::MIN_POSITIVE);
+                *slot = (*slot).max(((invd.to_bits() as u64) << 32) | key);
+                depth += s.dc;
+            }
+        }
+        for (w, e) in wrow.iter_mut().zip(edges) {
+            *w += e.step_y;
+        }
+    }
+    (nrows * width as usize) as u64
 }
 
 /// What the element loop of one hemicube works with.
@@ -2119,6 +2195,74 @@ mod tests {
             e.row(ElementId::from(i), &mut b);
             let l1: f32 = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum();
             assert!(l1 < 2e-3, "row {i}: {l1}");
+        }
+    }
+
+    #[test]
+    fn span_fill_covers_the_pixels_of_the_pixel_fill() {
+        // Random convex polygons (snapped triangles and quads, either orientation, edges
+        // through pixel centres included): both fills must write the same keys.
+        let res = 64;
+        let mut h = 12345u64;
+        let mut rnd = |m: i64| {
+            h = splitmix64(h);
+            (h % m as u64) as i64
+        };
+        for case in 0..400 {
+            let m = 3 + (case % 2);
+            // Vertices on a circle (convex) of random centre and radius, snapped; every 4th
+            // case on the pixel-centre lattice so that centres fall exactly on edges.
+            let (cx, cy, rad) = (
+                rnd(res as i64 * SUB),
+                rnd(res as i64 * SUB),
+                SUB + rnd(30 * SUB),
+            );
+            let mut px = [0i64; 4];
+            let mut py = [0i64; 4];
+            let a0 = rnd(1000) as f64 / 1000.0;
+            for k in 0..m {
+                let a = (a0 + k as f64 / m as f64) * 2.0 * PI;
+                px[k] = cx + (rad as f64 * a.cos()) as i64;
+                py[k] = cy + (rad as f64 * a.sin()) as i64;
+                if case % 4 == 0 {
+                    px[k] = px[k] / SUB * SUB + SUB / 2;
+                    py[k] = py[k] / SUB * SUB + SUB / 2;
+                }
+            }
+            let Some((c0, c1, r0, r1)) = pixel_box(&px, &py, m, res, res) else {
+                continue;
+            };
+            let mut area2 = 0i64;
+            for k in 0..m {
+                let j = (k + 1) % m;
+                area2 += px[k] * py[j] - px[j] * py[k];
+            }
+            if area2 == 0 {
+                continue;
+            }
+            let sign = area2.signum();
+            let (x0, y0) = (c0 * SUB + SUB / 2, r0 * SUB + SUB / 2);
+            let mut edges = [Edge::ALWAYS; 4];
+            for k in 0..m {
+                let j = (k + 1) % m;
+                let (dx, dy) = (sign * (px[j] - px[k]), sign * (py[j] - py[k]));
+                edges[k] = Edge::new(dx, dy, px[k], py[k], x0, y0);
+            }
+            let span = RasterSpan::new(
+                (c0, c1, r0, r1),
+                res,
+                0,
+                (res / 2) as f64,
+                DVec3::new(0.1, -0.2, 1.0),
+                -1.0,
+                7,
+            );
+            let mut a = vec![0u64; res * res];
+            let mut b = vec![0u64; res * res];
+            fill_spans(&edges, &span, &mut a);
+            fill_pixels(&edges, &span, &mut b);
+            assert_eq!(a, b, "case {case}: {px:?} {py:?}");
+            assert!(a.iter().any(|&k| k != 0) || (c1 - c0) * (r1 - r0) < 4);
         }
     }
 
