@@ -98,6 +98,13 @@ struct ViewFactorsArgs {
     /// Hemicube resolution (pixels across the top face; even).
     #[arg(long, default_value_t = 128)]
     hemicube_res: usize,
+    /// Rotate each element's hemicube about its normal by a pseudo-random angle (from
+    /// --seed): aliasing of the pixel grid turns from a bias into noise.
+    #[arg(long)]
+    hemicube_jitter: bool,
+    /// How the hemicube draws the mesh (the answers agree up to pixels on element edges).
+    #[arg(long, value_enum, default_value_t = render_cmd::HemicubeRaster::Auto)]
+    hemicube_raster: render_cmd::HemicubeRaster,
     /// Ignore occlusion (unoccluded factors, exact for convex enclosures).
     #[arg(long)]
     no_occlusion: bool,
@@ -167,6 +174,8 @@ fn view_factors(a: ViewFactorsArgs) -> radiosity::Result<()> {
     settings.exact.seed = a.seed;
     settings.exact.occlusion = !a.no_occlusion;
     settings.hemicube.res = a.hemicube_res;
+    settings.hemicube.jitter = a.hemicube_jitter.then_some(a.seed);
+    settings.hemicube.raster = a.hemicube_raster.into();
     settings.adaptive.occlusion = !a.no_occlusion;
     settings.adaptive.seed = a.seed;
     let format = match (a.format, a.output.as_ref().and_then(|p| p.extension())) {

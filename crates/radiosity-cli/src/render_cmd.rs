@@ -1,8 +1,9 @@
 //! `render`, `solve` and `export`: the main job and its siblings.
 
 use crate::progress::Bar;
-use clap::Args;
+use clap::{Args, ValueEnum};
 use glam::DVec3;
+use radiosity::form_factor::hemicube::Raster;
 use radiosity::form_factor::METHOD_NAMES;
 use radiosity::io::{self, Display, Tonemap};
 use radiosity::pipeline::{self, Quality, SolveOptions, Timings};
@@ -49,6 +50,13 @@ pub struct SolveArgs {
     /// Hemicube resolution (pixels across the top face; even).
     #[arg(long, default_value_t = 128)]
     pub hemicube_res: usize,
+    /// Rotate each element's hemicube about its normal by a pseudo-random angle (from
+    /// --seed): aliasing of the pixel grid turns from a bias into noise.
+    #[arg(long)]
+    pub hemicube_jitter: bool,
+    /// How the hemicube draws the mesh (the answers agree up to pixels on element edges).
+    #[arg(long, value_enum, default_value_t = HemicubeRaster::Auto)]
+    pub hemicube_raster: HemicubeRaster,
     /// Seed of every random sample.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -96,6 +104,8 @@ impl SolveArgs {
         o.settings.exact.seed = self.seed;
         o.settings.adaptive.seed = self.seed;
         o.settings.hemicube.res = self.hemicube_res;
+        o.settings.hemicube.jitter = self.hemicube_jitter.then_some(self.seed);
+        o.settings.hemicube.raster = self.hemicube_raster.into();
         Ok(o)
     }
 }
@@ -458,4 +468,25 @@ pub fn export_cmd(a: ExportArgs) -> Result<()> {
         summary(&run, &format!("exported {}", a.output.display()), &timings);
     }
     Ok(())
+}
+
+/// `--hemicube-raster`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum HemicubeRaster {
+    /// Surfaces whole on fine meshes (from 0.12 res^2 elements), else elements one by one.
+    Auto,
+    /// Each surface as one polygon; each pixel's element found from its centre ray.
+    Surfaces,
+    /// Every element as its own polygon.
+    Elements,
+}
+
+impl From<HemicubeRaster> for Raster {
+    fn from(r: HemicubeRaster) -> Raster {
+        match r {
+            HemicubeRaster::Auto => Raster::Auto,
+            HemicubeRaster::Surfaces => Raster::Surfaces,
+            HemicubeRaster::Elements => Raster::Elements,
+        }
+    }
 }

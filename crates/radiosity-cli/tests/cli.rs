@@ -49,6 +49,52 @@ fn view_factors_of_parallel_plates_match_c11() {
 }
 
 #[test]
+fn hemicube_factors_of_the_plates_every_way_of_drawing() {
+    // C-11 again, sender meshed 20 x 20: the hemicube drawn surface by surface, element by
+    // element, and jittered, all within the aliasing error at res 128 (0.3%).
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("plates.obj");
+    std::fs::write(&obj, PLATES).unwrap();
+    let mut got = Vec::new();
+    for extra in [
+        &["--hemicube-raster", "surfaces"][..],
+        &["--hemicube-raster", "elements"][..],
+        &["--hemicube-jitter", "--seed", "5"][..],
+    ] {
+        let out = dir.path().join("h.json");
+        let mut args = vec![
+            "view-factors",
+            obj.to_str().unwrap(),
+            "--form-factors",
+            "hemicube",
+            "--max-edge",
+            "0.05",
+            "--group-by",
+            "object",
+            "--quiet",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = radiosity(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+        let f = v["matrix"][0][1].as_f64().unwrap();
+        assert!((f - 0.199_824_9).abs() < 0.003 * 0.2, "{extra:?}: {f}");
+        got.push(f);
+    }
+    // Surfaces whole and elements one by one differ only by pixels on element edges.
+    assert!((got[0] - got[1]).abs() < 1e-5, "{got:?}");
+    assert!(
+        got[2] != got[0],
+        "the jittered hemicubes sample other pixels"
+    );
+    let o = radiosity(&["view-factors", "--hemicube-raster", "tiles"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("surfaces"));
+}
+
+#[test]
 fn bad_input_names_file_and_line_and_fails() {
     let dir = tempfile::tempdir().unwrap();
     let obj = dir.path().join("bad.obj");
