@@ -1046,7 +1046,10 @@ impl Hemicube {
             up |= p.z > 0.0;
             loc[k] = p;
         }
-        if !up || h.abs() <= self.plane_eps {
+        // (The sender's own surface is in its plane; skipped by index too, in case rounding
+        // puts the centroid farther than `plane_eps` from it in a scene far from the origin.)
+        let own = (rec.first as usize..(rec.first + rec.count) as usize).contains(&ctx.skip);
+        if !up || own || h.abs() <= self.plane_eps {
             ctx.stats.culled_behind += count;
             return;
         }
