@@ -152,15 +152,16 @@ impl Bvh {
         }
     }
 
+    /// `SIMD`: use the AVX2 node test; only true inside the `avx2,fma` wrappers below.
     #[inline(always)]
-    fn closest_inline(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+    fn closest_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
         if self.nodes.is_empty() {
             return None;
         }
         match r.kz {
-            0 => self.traverse_closest::<0>(r, ignore),
-            1 => self.traverse_closest::<1>(r, ignore),
-            _ => self.traverse_closest::<2>(r, ignore),
+            0 => self.traverse_closest::<0, SIMD>(r, ignore),
+            1 => self.traverse_closest::<1, SIMD>(r, ignore),
+            _ => self.traverse_closest::<2, SIMD>(r, ignore),
         }
     }
 
@@ -170,7 +171,13 @@ impl Bvh {
     /// the others are pushed far first with their entry distance and culled on pop when a hit
     /// found since lies in front of them.
     #[inline(always)]
-    fn traverse_closest<const KZ: usize>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+    fn traverse_closest<const KZ: usize, const SIMD: bool>(
+        &self,
+        r: &PreparedRay,
+        ignore: u32,
+    ) -> Option<LeafHit> {
+        #[cfg(target_arch = "x86_64")]
+        let nr = NodeRay::new(r);
         let mut stack: Stack<u64> = Stack::new();
         let mut best_p = u32::MAX;
         let (mut best_u, mut best_v) = (0.0f32, 0.0f32);
@@ -178,6 +185,18 @@ impl Bvh {
         let mut cur = 0u32;
         'nodes: loop {
             let node = &self.nodes[cur as usize];
+            #[cfg(target_arch = "x86_64")]
+            let (lanes, tn) = if SIMD {
+                // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run only
+                // when AVX2 and FMA were detected at run time.
+                #[allow(unsafe_code)]
+                unsafe {
+                    node_dists_avx2(node, &nr, tmax)
+                }
+            } else {
+                node_dists(node, r, tmax)
+            };
+            #[cfg(not(target_arch = "x86_64"))]
             let (lanes, tn) = node_dists(node, r, tmax);
             let imask = node.imask as u32;
             let mut leaves = lanes & !imask;
@@ -329,7 +348,7 @@ impl Bvh {
             #[allow(unsafe_code)]
             return unsafe { closest_avx2(self, r, ignore) };
         }
-        self.closest_inline(r, ignore)
+        self.closest_inline::<false>(r, ignore)
     }
 
     /// Occlusion for a run of rays (one call per rayon task).
@@ -351,7 +370,7 @@ impl Bvh {
             #[allow(unsafe_code)]
             return unsafe { closest_chunk_avx2(self, rays, ignore, out) };
         }
-        closest_chunk_inline(self, rays, ignore, out)
+        closest_chunk_inline::<false>(self, rays, ignore, out)
     }
 
     // ---- convex-region query -----------------------------------------------------------------
@@ -507,6 +526,119 @@ fn node_dists(node: &CwBvhNode, r: &PreparedRay, tmax: f32) -> (u32, [f32; 8]) {
     (hm, tn)
 }
 
+/// The ray as the AVX2 node test reads it: origin and reciprocal direction in lanes 0-2, and
+/// per axis the byte offset in a [`CwBvhNode`] of the near planes (the far planes lie at
+/// `offset ^ 8`: `child_min_*` and `child_max_*` are adjacent 8-byte arrays).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct NodeRay {
+    o: [f32; 4],
+    inv: [f32; 4],
+    near: [usize; 3],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl NodeRay {
+    #[inline(always)]
+    fn new(r: &PreparedRay) -> Self {
+        const MIN_X: usize = std::mem::offset_of!(CwBvhNode, child_min_x);
+        const MIN_Y: usize = std::mem::offset_of!(CwBvhNode, child_min_y);
+        const MIN_Z: usize = std::mem::offset_of!(CwBvhNode, child_min_z);
+        const {
+            assert!(std::mem::offset_of!(CwBvhNode, child_max_x) == MIN_X ^ 8);
+            assert!(std::mem::offset_of!(CwBvhNode, child_max_y) == MIN_Y ^ 8);
+            assert!(std::mem::offset_of!(CwBvhNode, child_max_z) == MIN_Z ^ 8);
+            assert!(std::mem::offset_of!(CwBvhNode, p) == 0);
+            assert!(std::mem::offset_of!(CwBvhNode, e) == 12);
+            assert!(std::mem::size_of::<CwBvhNode>() == 80);
+        }
+        let flip = |c: f32| if c < 0.0 { 8 } else { 0 };
+        NodeRay {
+            o: [r.o[0], r.o[1], r.o[2], 0.0],
+            inv: [r.inv[0], r.inv[1], r.inv[2], 0.0],
+            near: [
+                MIN_X ^ flip(r.inv[0]),
+                MIN_Y ^ flip(r.inv[1]),
+                MIN_Z ^ flip(r.inv[2]),
+            ],
+        }
+    }
+}
+
+/// [`node_dists`] in AVX2 intrinsics, with the same arithmetic in the same order (so the same
+/// bits): `_mm256_max_ps(a, b)` is `if a > b { a } else { b }` like [`mx`], `_mm256_min_ps`
+/// likewise [`mn`], and `_mm256_fmadd_ps` rounds once like `mul_add`.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn node_dists_avx2(node: &CwBvhNode, r: &NodeRay, tmax: f32) -> (u32, [f32; 8]) {
+    use std::arch::x86_64::*;
+    let base = (node as *const CwBvhNode).cast::<u8>();
+    // SAFETY: `base` points to the 80 readable bytes of `node`; the 16-byte load at 0 and the
+    // 8-byte loads at the plane offsets (32..80, checked in `NodeRay::new`) stay inside them.
+    // Unaligned loads are used throughout.
+    #[allow(unsafe_code)]
+    let (head, planes) = unsafe {
+        let q = |off: usize| {
+            _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(
+                base.add(off).cast::<__m128i>(),
+            )))
+        };
+        (
+            _mm_loadu_si128(base.cast::<__m128i>()),
+            [
+                q(r.near[0]),
+                q(r.near[1]),
+                q(r.near[2]),
+                q(r.near[0] ^ 8),
+                q(r.near[1] ^ 8),
+                q(r.near[2] ^ 8),
+            ],
+        )
+    };
+    // SAFETY: plain register loads of the two 16-byte arrays.
+    #[allow(unsafe_code)]
+    let (o, inv) = unsafe { (_mm_loadu_ps(r.o.as_ptr()), _mm_loadu_ps(r.inv.as_ptr())) };
+    // Lanes 0-2: p.x, p.y, p.z (f32) and the exponent bytes e[0..3] as f32 powers of two.
+    let p = _mm_castsi128_ps(head);
+    let e = _mm_castsi128_ps(_mm_slli_epi32::<23>(_mm_cvtepu8_epi32(
+        _mm_srli_si128::<12>(head),
+    )));
+    let ai = _mm256_castps128_ps256(_mm_mul_ps(e, inv));
+    let ao = _mm256_castps128_ps256(_mm_mul_ps(_mm_sub_ps(p, o), inv));
+    let lane = |v: __m256, k: i32| _mm256_permutevar8x32_ps(v, _mm256_set1_epi32(k));
+    let (aix, aiy, aiz) = (
+        _mm256_broadcastss_ps(_mm256_castps256_ps128(ai)),
+        lane(ai, 1),
+        lane(ai, 2),
+    );
+    let (aox, aoy, aoz) = (
+        _mm256_broadcastss_ps(_mm256_castps256_ps128(ao)),
+        lane(ao, 1),
+        lane(ao, 2),
+    );
+    let [nx, ny, nz, fx, fy, fz] = planes;
+    let tn = _mm256_max_ps(
+        _mm256_max_ps(_mm256_fmadd_ps(nx, aix, aox), _mm256_fmadd_ps(ny, aiy, aoy)),
+        _mm256_max_ps(_mm256_fmadd_ps(nz, aiz, aoz), _mm256_setzero_ps()),
+    );
+    let tf = _mm256_mul_ps(
+        _mm256_min_ps(
+            _mm256_min_ps(_mm256_fmadd_ps(fx, aix, aox), _mm256_fmadd_ps(fy, aiy, aoy)),
+            _mm256_min_ps(_mm256_fmadd_ps(fz, aiz, aoz), _mm256_set1_ps(tmax)),
+        ),
+        _mm256_set1_ps(ROBUST),
+    );
+    let hm = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf)) as u32;
+    let mut out = [0.0f32; 8];
+    // SAFETY: `out` holds 8 f32s.
+    #[allow(unsafe_code)]
+    unsafe {
+        _mm256_storeu_ps(out.as_mut_ptr(), tn)
+    };
+    (hm, out)
+}
+
 /// Hit mask of the 8 children of `node` (CWBVH encoding: internal children in the high byte by
 /// traversal priority, leaf triangles in the low 24 bits).
 #[inline(always)]
@@ -571,7 +703,7 @@ fn occluded_chunk_inline(bvh: &Bvh, rays: &[super::Ray], ignore: &[[u32; 2]], ou
 }
 
 #[inline(always)]
-fn closest_chunk_inline(
+fn closest_chunk_inline<const SIMD: bool>(
     bvh: &Bvh,
     rays: &[super::Ray],
     ignore: &[u32],
@@ -579,7 +711,7 @@ fn closest_chunk_inline(
 ) {
     for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
         let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
-        *o = bvh.closest_inline(&pr, *ig);
+        *o = bvh.closest_inline::<SIMD>(&pr, *ig);
     }
 }
 
@@ -592,7 +724,7 @@ fn occluded_avx2(bvh: &Bvh, r: &PreparedRay, ignore: [u32; 2]) -> bool {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn closest_avx2(bvh: &Bvh, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
-    bvh.closest_inline(r, ignore)
+    bvh.closest_inline::<true>(r, ignore)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -604,7 +736,7 @@ fn occluded_chunk_avx2(bvh: &Bvh, rays: &[super::Ray], ignore: &[[u32; 2]], out:
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn closest_chunk_avx2(bvh: &Bvh, rays: &[super::Ray], ignore: &[u32], out: &mut [Option<LeafHit>]) {
-    closest_chunk_inline(bvh, rays, ignore, out)
+    closest_chunk_inline::<true>(bvh, rays, ignore, out)
 }
 
 fn detect_simd() -> bool {
@@ -658,6 +790,50 @@ impl<T: Copy> Stack<T> {
             Some(unsafe { self.a[self.n].assume_init() })
         } else {
             self.spill.pop()
+        }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::visibility::workloads::{icosphere, random_rays};
+
+    /// The AVX2 node test gives the portable one's mask and entry distances bit for bit, on
+    /// every node of an icosphere BVH against random rays (including axis-parallel ones).
+    #[test]
+    fn avx2_node_test_matches_portable() {
+        if !detect_simd() {
+            return;
+        }
+        let bvh = Bvh::build(&icosphere(3), &[]);
+        let mut rays = random_rays(200, 7);
+        for k in 0..3 {
+            let mut d = [0.0f32; 3];
+            d[k] = if k == 1 { -1.0 } else { 1.0 };
+            rays.push(crate::visibility::Ray {
+                origin: glam::Vec3::new(0.1, -0.2, 0.05),
+                dir: glam::Vec3::from_array(d),
+                tmax: f32::INFINITY,
+            });
+        }
+        for ray in &rays {
+            let r = PreparedRay::new(ray.origin, ray.dir, ray.tmax);
+            let nr = NodeRay::new(&r);
+            for node in &bvh.nodes {
+                for tmax in [r.tmax, 0.5] {
+                    let (m0, t0) = node_dists(node, &r, tmax);
+                    // SAFETY: AVX2 and FMA were detected above.
+                    #[allow(unsafe_code)]
+                    let (m1, t1) = unsafe { node_dists_avx2(node, &nr, tmax) };
+                    assert_eq!(m0, m1);
+                    for i in 0..8 {
+                        if m0 >> i & 1 == 1 {
+                            assert_eq!(t0[i].to_bits(), t1[i].to_bits());
+                        }
+                    }
+                }
+            }
         }
     }
 }
