@@ -140,15 +140,16 @@ impl Bvh {
 
     // ---- ray queries -------------------------------------------------------------------------
 
+    /// `SIMD`: use the AVX2 node test; only true inside the `avx2,fma` wrappers below.
     #[inline(always)]
-    fn occluded_inline(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
+    fn occluded_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
         if self.nodes.is_empty() {
             return false;
         }
         match r.kz {
-            0 => self.traverse::<0, true>(r, ignore).is_some(),
-            1 => self.traverse::<1, true>(r, ignore).is_some(),
-            _ => self.traverse::<2, true>(r, ignore).is_some(),
+            0 => self.traverse::<0, true, SIMD>(r, ignore).is_some(),
+            1 => self.traverse::<1, true, SIMD>(r, ignore).is_some(),
+            _ => self.traverse::<2, true, SIMD>(r, ignore).is_some(),
         }
     }
 
@@ -273,11 +274,13 @@ impl Bvh {
 
     /// Any hit (`ANY`; closest hit with `!ANY`, unused: see `traverse_closest`) along `r`, skipping triangles whose id is in `ignore`.
     #[inline(always)]
-    fn traverse<const KZ: usize, const ANY: bool>(
+    fn traverse<const KZ: usize, const ANY: bool, const SIMD: bool>(
         &self,
         r: &PreparedRay,
         ignore: [u32; 2],
     ) -> Option<LeafHit> {
+        #[cfg(target_arch = "x86_64")]
+        let nr = NodeRay::new(r);
         let oct_inv4 = (if r.inv[0] < 0.0 { 0 } else { 0x0404_0404 })
             | (if r.inv[1] < 0.0 { 0 } else { 0x0202_0202 })
             | (if r.inv[2] < 0.0 { 0 } else { 0x0101_0101 });
@@ -315,6 +318,18 @@ impl Bvh {
                 let slot = (child_offset - 24) ^ (oct_inv4 & 0xff);
                 let rel = (hits & !(0xffff_ffffu32 << slot)).count_ones();
                 let node = &self.nodes[(current.0 + rel) as usize];
+                #[cfg(target_arch = "x86_64")]
+                let hm = if SIMD {
+                    // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run
+                    // only when AVX2 and FMA were detected at run time.
+                    #[allow(unsafe_code)]
+                    unsafe {
+                        node_hitmask_avx2(node, &nr, oct_inv4, tmax)
+                    }
+                } else {
+                    node_hitmask(node, r, oct_inv4, tmax)
+                };
+                #[cfg(not(target_arch = "x86_64"))]
                 let hm = node_hitmask(node, r, oct_inv4, tmax);
                 current = (node.child_base_idx, (hm & 0xff00_0000) | node.imask as u32);
                 prims = (node.primitive_base_idx, hm & 0x00ff_ffff);
@@ -338,7 +353,7 @@ impl Bvh {
             #[allow(unsafe_code)]
             return unsafe { occluded_avx2(self, r, ignore) };
         }
-        self.occluded_inline(r, ignore)
+        self.occluded_inline::<false>(r, ignore)
     }
 
     pub fn closest(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
@@ -359,7 +374,7 @@ impl Bvh {
             #[allow(unsafe_code)]
             return unsafe { occluded_chunk_avx2(self, rays, ignore, out) };
         }
-        occluded_chunk_inline(self, rays, ignore, out)
+        occluded_chunk_inline::<false>(self, rays, ignore, out)
     }
 
     /// Closest hits for a run of rays (one call per rayon task).
@@ -565,13 +580,18 @@ impl NodeRay {
     }
 }
 
-/// [`node_dists`] in AVX2 intrinsics, with the same arithmetic in the same order (so the same
-/// bits): `_mm256_max_ps(a, b)` is `if a > b { a } else { b }` like [`mx`], `_mm256_min_ps`
-/// likewise [`mn`], and `_mm256_fmadd_ps` rounds once like `mul_add`.
+/// The entry and (scaled) exit distances of the 8 children of `node` (storage order), in AVX2
+/// intrinsics with the arithmetic of [`node_dists`] in the same order (so the same bits):
+/// `_mm256_max_ps(a, b)` is `if a > b { a } else { b }` like [`mx`], `_mm256_min_ps` likewise
+/// [`mn`], and `_mm256_fmadd_ps` rounds once like `mul_add`. A child is hit when entry <= exit.
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2,fma")]
-fn node_dists_avx2(node: &CwBvhNode, r: &NodeRay, tmax: f32) -> (u32, [f32; 8]) {
+fn slabs_avx2(
+    node: &CwBvhNode,
+    r: &NodeRay,
+    tmax: f32,
+) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
     use std::arch::x86_64::*;
     let base = (node as *const CwBvhNode).cast::<u8>();
     // SAFETY: `base` points to the 80 readable bytes of `node`; the 16-byte load at 0 and the
@@ -629,6 +649,16 @@ fn node_dists_avx2(node: &CwBvhNode, r: &NodeRay, tmax: f32) -> (u32, [f32; 8]) 
         ),
         _mm256_set1_ps(ROBUST),
     );
+    (tn, tf)
+}
+
+/// [`node_dists`] in AVX2 intrinsics (see [`slabs_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn node_dists_avx2(node: &CwBvhNode, r: &NodeRay, tmax: f32) -> (u32, [f32; 8]) {
+    use std::arch::x86_64::*;
+    let (tn, tf) = slabs_avx2(node, r, tmax);
     let hm = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf)) as u32;
     let mut out = [0.0f32; 8];
     // SAFETY: `out` holds 8 f32s.
@@ -637,6 +667,28 @@ fn node_dists_avx2(node: &CwBvhNode, r: &NodeRay, tmax: f32) -> (u32, [f32; 8]) 
         _mm256_storeu_ps(out.as_mut_ptr(), tn)
     };
     (hm, out)
+}
+
+/// [`node_hitmask`] in AVX2 intrinsics (see [`slabs_avx2`]): the bits `child_bits << bit_index`
+/// of the hit lanes, ORed across lanes (their bits never overlap).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn node_hitmask_avx2(node: &CwBvhNode, r: &NodeRay, oct_inv4: u32, tmax: f32) -> u32 {
+    use std::arch::x86_64::*;
+    let (tn, tf) = slabs_avx2(node, r, tmax);
+    let hit = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf));
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    let cb = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(child_bits8 as i64));
+    let bi = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(bit_index8 as i64));
+    let bits = _mm256_and_si256(_mm256_sllv_epi32(cb, bi), hit);
+    let x = _mm_or_si128(
+        _mm256_castsi256_si128(bits),
+        _mm256_extracti128_si256::<1>(bits),
+    );
+    let x = _mm_or_si128(x, _mm_shuffle_epi32::<0b01_00_11_10>(x));
+    let x = _mm_or_si128(x, _mm_shuffle_epi32::<0b10_11_00_01>(x));
+    _mm_cvtsi128_si32(x) as u32
 }
 
 /// Hit mask of the 8 children of `node` (CWBVH encoding: internal children in the high byte by
@@ -695,10 +747,15 @@ fn node_hitmask(node: &CwBvhNode, r: &PreparedRay, oct_inv4: u32, tmax: f32) -> 
 }
 
 #[inline(always)]
-fn occluded_chunk_inline(bvh: &Bvh, rays: &[super::Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
+fn occluded_chunk_inline<const SIMD: bool>(
+    bvh: &Bvh,
+    rays: &[super::Ray],
+    ignore: &[[u32; 2]],
+    out: &mut [bool],
+) {
     for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
         let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
-        *o = bvh.occluded_inline(&pr, *ig);
+        *o = bvh.occluded_inline::<SIMD>(&pr, *ig);
     }
 }
 
@@ -718,7 +775,7 @@ fn closest_chunk_inline<const SIMD: bool>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn occluded_avx2(bvh: &Bvh, r: &PreparedRay, ignore: [u32; 2]) -> bool {
-    bvh.occluded_inline(r, ignore)
+    bvh.occluded_inline::<true>(r, ignore)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -730,7 +787,7 @@ fn closest_avx2(bvh: &Bvh, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn occluded_chunk_avx2(bvh: &Bvh, rays: &[super::Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
-    occluded_chunk_inline(bvh, rays, ignore, out)
+    occluded_chunk_inline::<true>(bvh, rays, ignore, out)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -827,6 +884,12 @@ mod tests {
                     #[allow(unsafe_code)]
                     let (m1, t1) = unsafe { node_dists_avx2(node, &nr, tmax) };
                     assert_eq!(m0, m1);
+                    for oct in [0u32, 0x0101_0101, 0x0606_0606, 0x0707_0707] {
+                        #[allow(unsafe_code)]
+                        // SAFETY: AVX2 and FMA were detected above.
+                        let h1 = unsafe { node_hitmask_avx2(node, &nr, oct, tmax) };
+                        assert_eq!(node_hitmask(node, &r, oct, tmax), h1);
+                    }
                     for i in 0..8 {
                         if m0 >> i & 1 == 1 {
                             assert_eq!(t0[i].to_bits(), t1[i].to_bits());
