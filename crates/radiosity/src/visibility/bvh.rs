@@ -291,14 +291,18 @@ impl Bvh {
         let mut prims: (u32, u32) = (0, 0);
         let mut best: Option<LeafHit> = None;
         let mut tmax = r.tmax;
+        // With nothing ignored, no id loads at all.
+        let ignoring = ignore[0] != super::NO_ID || ignore[1] != super::NO_ID;
         loop {
             while prims.1 != 0 {
                 let local = 31 - prims.1.leading_zeros();
                 prims.1 &= !(1u32 << local);
                 let p = prims.0 + local;
-                let id = self.ids[p as usize];
-                if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
-                    continue;
+                if ignoring {
+                    let id = self.ids[p as usize];
+                    if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
+                        continue;
+                    }
                 }
                 if let Some((t, u, v)) = intersect_k::<KZ>(r, &self.tris[p as usize], tmax) {
                     best = Some(LeafHit { prim: p, t, u, v });
