@@ -8,9 +8,13 @@
 //!   Cornell shadow rays +9%, about +25% build time), up to 3 triangles per leaf; parallel where
 //!   obvhs is. The triangles are then stored in leaf order (36 bytes each, plus id) so that a
 //!   leaf's triangles are contiguous.
-//! - Node test: all 8 children at once from the 8-bit quantised planes, written as plain 8-lane
-//!   loops that LLVM turns into AVX2 code inside `#[target_feature(enable = "avx2,fma")]`
-//!   wrappers chosen at run time (portable code path otherwise). The far distance is scaled by
+//! - Node test: all 8 children at once from the 8-bit quantised planes. With AVX2 + FMA
+//!   (detected at run time; the `avx2,fma` wrappers pass `SIMD = true`) it is written in
+//!   `std::arch` intrinsics (`slabs_avx2`: 8-lane plane decoding, slab test, hit mask by
+//!   `movemask`), the same arithmetic in the same order as the portable 8-lane loops
+//!   (`node_dists`, `node_hitmask`), which are the fallback and the reference in a unit test
+//!   (7.9% fewer closest-hit instructions than letting LLVM vectorise the loops, 3% fewer
+//!   any-hit; bench/RAYS.md "rays4"). The far distance is scaled by
 //!   `1 + 2 gamma(3)` (Ize 2013) so the box test is conservative. The slab distances use
 //!   `mul_add` (one rounding instead of two: still inside that bound); on an x86_64 CPU without
 //!   FMA (portable path) that is a library call, slow but correct.
@@ -19,7 +23,7 @@
 //!   found so far is skipped), then the hit internal children still in range are sorted on
 //!   (distance, node) keys packed in a u64; the nearest is visited next and the others pushed
 //!   far first, each culled on pop when a later hit lies in front of it. No id loads when
-//!   nothing is ignored. Any hit keeps the CWBVH octant order over (base, bits) groups.
+//!   nothing is ignored (in the any-hit loop too). Any hit keeps the CWBVH octant order over (base, bits) groups.
 //! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis.
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
