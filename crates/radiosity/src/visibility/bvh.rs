@@ -23,7 +23,8 @@
 //!   found so far is skipped), then the hit internal children still in range are sorted on
 //!   (distance, node) keys packed in a u64; the nearest is visited next and the others pushed
 //!   far first, each culled on pop when a later hit lies in front of it. No id loads when
-//!   nothing is ignored (in the any-hit loop too). Any hit keeps the CWBVH octant order over (base, bits) groups.
+//!   nothing is ignored (in the any-hit loop too). Any hit keeps the CWBVH octant order over
+//!   (base, bits) groups.
 //! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis.
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
@@ -678,7 +679,7 @@ fn node_dists_avx2(node: &CwBvhNode, r: &NodeRay, tmax: f32) -> (u32, [f32; 8]) 
 }
 
 /// [`node_hitmask`] in AVX2 intrinsics (see [`slabs_avx2`]): the bits `child_bits << bit_index`
-/// of the hit lanes, ORed across lanes (their bits never overlap).
+/// of the hit lanes, ORed across lanes as the portable loop does.
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2,fma")]
