@@ -8,9 +8,13 @@
 //!   Cornell shadow rays +9%, about +25% build time), up to 3 triangles per leaf; parallel where
 //!   obvhs is. The triangles are then stored in leaf order (36 bytes each, plus id) so that a
 //!   leaf's triangles are contiguous.
-//! - Node test: all 8 children at once from the 8-bit quantised planes, written as plain 8-lane
-//!   loops that LLVM turns into AVX2 code inside `#[target_feature(enable = "avx2,fma")]`
-//!   wrappers chosen at run time (portable code path otherwise). The far distance is scaled by
+//! - Node test: all 8 children at once from the 8-bit quantised planes. With AVX2 + FMA
+//!   (detected at run time; the `avx2,fma` wrappers pass `SIMD = true`) it is written in
+//!   `std::arch` intrinsics (`slabs_avx2`: 8-lane plane decoding, slab test, hit mask by
+//!   `movemask`), the same arithmetic in the same order as the portable 8-lane loops
+//!   (`node_dists`, `node_hitmask`), which are the fallback and the reference in a unit test
+//!   (7.9% fewer closest-hit instructions than letting LLVM vectorise the loops, 3% fewer
+//!   any-hit; bench/RAYS.md "rays4"). The far distance is scaled by
 //!   `1 + 2 gamma(3)` (Ize 2013) so the box test is conservative. The slab distances use
 //!   `mul_add` (one rounding instead of two: still inside that bound); on an x86_64 CPU without
 //!   FMA (portable path) that is a library call, slow but correct.
@@ -19,7 +23,8 @@
 //!   found so far is skipped), then the hit internal children still in range are sorted on
 //!   (distance, node) keys packed in a u64; the nearest is visited next and the others pushed
 //!   far first, each culled on pop when a later hit lies in front of it. No id loads when
-//!   nothing is ignored. Any hit keeps the CWBVH octant order over (base, bits) groups.
+//!   nothing is ignored (in the any-hit loop too). Any hit keeps the CWBVH octant order over
+//!   (base, bits) groups.
 //! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis.
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
@@ -140,27 +145,29 @@ impl Bvh {
 
     // ---- ray queries -------------------------------------------------------------------------
 
+    /// `SIMD`: use the AVX2 node test; only true inside the `avx2,fma` wrappers below.
     #[inline(always)]
-    fn occluded_inline(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
+    fn occluded_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
         if self.nodes.is_empty() {
             return false;
         }
         match r.kz {
-            0 => self.traverse::<0, true>(r, ignore).is_some(),
-            1 => self.traverse::<1, true>(r, ignore).is_some(),
-            _ => self.traverse::<2, true>(r, ignore).is_some(),
+            0 => self.traverse::<0, true, SIMD>(r, ignore).is_some(),
+            1 => self.traverse::<1, true, SIMD>(r, ignore).is_some(),
+            _ => self.traverse::<2, true, SIMD>(r, ignore).is_some(),
         }
     }
 
+    /// `SIMD`: use the AVX2 node test; only true inside the `avx2,fma` wrappers below.
     #[inline(always)]
-    fn closest_inline(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+    fn closest_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
         if self.nodes.is_empty() {
             return None;
         }
         match r.kz {
-            0 => self.traverse_closest::<0>(r, ignore),
-            1 => self.traverse_closest::<1>(r, ignore),
-            _ => self.traverse_closest::<2>(r, ignore),
+            0 => self.traverse_closest::<0, SIMD>(r, ignore),
+            1 => self.traverse_closest::<1, SIMD>(r, ignore),
+            _ => self.traverse_closest::<2, SIMD>(r, ignore),
         }
     }
 
@@ -170,7 +177,13 @@ impl Bvh {
     /// the others are pushed far first with their entry distance and culled on pop when a hit
     /// found since lies in front of them.
     #[inline(always)]
-    fn traverse_closest<const KZ: usize>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+    fn traverse_closest<const KZ: usize, const SIMD: bool>(
+        &self,
+        r: &PreparedRay,
+        ignore: u32,
+    ) -> Option<LeafHit> {
+        #[cfg(target_arch = "x86_64")]
+        let nr = NodeRay::new(r);
         let mut stack: Stack<u64> = Stack::new();
         let mut best_p = u32::MAX;
         let (mut best_u, mut best_v) = (0.0f32, 0.0f32);
@@ -178,6 +191,18 @@ impl Bvh {
         let mut cur = 0u32;
         'nodes: loop {
             let node = &self.nodes[cur as usize];
+            #[cfg(target_arch = "x86_64")]
+            let (lanes, tn) = if SIMD {
+                // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run only
+                // when AVX2 and FMA were detected at run time.
+                #[allow(unsafe_code)]
+                unsafe {
+                    node_dists_avx2(node, &nr, tmax)
+                }
+            } else {
+                node_dists(node, r, tmax)
+            };
+            #[cfg(not(target_arch = "x86_64"))]
             let (lanes, tn) = node_dists(node, r, tmax);
             let imask = node.imask as u32;
             let mut leaves = lanes & !imask;
@@ -254,11 +279,13 @@ impl Bvh {
 
     /// Any hit (`ANY`; closest hit with `!ANY`, unused: see `traverse_closest`) along `r`, skipping triangles whose id is in `ignore`.
     #[inline(always)]
-    fn traverse<const KZ: usize, const ANY: bool>(
+    fn traverse<const KZ: usize, const ANY: bool, const SIMD: bool>(
         &self,
         r: &PreparedRay,
         ignore: [u32; 2],
     ) -> Option<LeafHit> {
+        #[cfg(target_arch = "x86_64")]
+        let nr = NodeRay::new(r);
         let oct_inv4 = (if r.inv[0] < 0.0 { 0 } else { 0x0404_0404 })
             | (if r.inv[1] < 0.0 { 0 } else { 0x0202_0202 })
             | (if r.inv[2] < 0.0 { 0 } else { 0x0101_0101 });
@@ -269,14 +296,18 @@ impl Bvh {
         let mut prims: (u32, u32) = (0, 0);
         let mut best: Option<LeafHit> = None;
         let mut tmax = r.tmax;
+        // With nothing ignored, no id loads at all.
+        let ignoring = ignore[0] != super::NO_ID || ignore[1] != super::NO_ID;
         loop {
             while prims.1 != 0 {
                 let local = 31 - prims.1.leading_zeros();
                 prims.1 &= !(1u32 << local);
                 let p = prims.0 + local;
-                let id = self.ids[p as usize];
-                if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
-                    continue;
+                if ignoring {
+                    let id = self.ids[p as usize];
+                    if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
+                        continue;
+                    }
                 }
                 if let Some((t, u, v)) = intersect_k::<KZ>(r, &self.tris[p as usize], tmax) {
                     best = Some(LeafHit { prim: p, t, u, v });
@@ -296,6 +327,18 @@ impl Bvh {
                 let slot = (child_offset - 24) ^ (oct_inv4 & 0xff);
                 let rel = (hits & !(0xffff_ffffu32 << slot)).count_ones();
                 let node = &self.nodes[(current.0 + rel) as usize];
+                #[cfg(target_arch = "x86_64")]
+                let hm = if SIMD {
+                    // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run
+                    // only when AVX2 and FMA were detected at run time.
+                    #[allow(unsafe_code)]
+                    unsafe {
+                        node_hitmask_avx2(node, &nr, oct_inv4, tmax)
+                    }
+                } else {
+                    node_hitmask(node, r, oct_inv4, tmax)
+                };
+                #[cfg(not(target_arch = "x86_64"))]
                 let hm = node_hitmask(node, r, oct_inv4, tmax);
                 current = (node.child_base_idx, (hm & 0xff00_0000) | node.imask as u32);
                 prims = (node.primitive_base_idx, hm & 0x00ff_ffff);
@@ -319,7 +362,7 @@ impl Bvh {
             #[allow(unsafe_code)]
             return unsafe { occluded_avx2(self, r, ignore) };
         }
-        self.occluded_inline(r, ignore)
+        self.occluded_inline::<false>(r, ignore)
     }
 
     pub fn closest(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
@@ -329,7 +372,7 @@ impl Bvh {
             #[allow(unsafe_code)]
             return unsafe { closest_avx2(self, r, ignore) };
         }
-        self.closest_inline(r, ignore)
+        self.closest_inline::<false>(r, ignore)
     }
 
     /// Occlusion for a run of rays (one call per rayon task).
@@ -340,7 +383,7 @@ impl Bvh {
             #[allow(unsafe_code)]
             return unsafe { occluded_chunk_avx2(self, rays, ignore, out) };
         }
-        occluded_chunk_inline(self, rays, ignore, out)
+        occluded_chunk_inline::<false>(self, rays, ignore, out)
     }
 
     /// Closest hits for a run of rays (one call per rayon task).
@@ -351,7 +394,7 @@ impl Bvh {
             #[allow(unsafe_code)]
             return unsafe { closest_chunk_avx2(self, rays, ignore, out) };
         }
-        closest_chunk_inline(self, rays, ignore, out)
+        closest_chunk_inline::<false>(self, rays, ignore, out)
     }
 
     // ---- convex-region query -----------------------------------------------------------------
@@ -507,6 +550,156 @@ fn node_dists(node: &CwBvhNode, r: &PreparedRay, tmax: f32) -> (u32, [f32; 8]) {
     (hm, tn)
 }
 
+/// The ray as the AVX2 node test reads it: origin and reciprocal direction in lanes 0-2, and
+/// per axis the byte offset in a [`CwBvhNode`] of the near planes (the far planes lie at
+/// `offset ^ 8`: `child_min_*` and `child_max_*` are adjacent 8-byte arrays).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct NodeRay {
+    o: [f32; 4],
+    inv: [f32; 4],
+    near: [usize; 3],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl NodeRay {
+    #[inline(always)]
+    fn new(r: &PreparedRay) -> Self {
+        const MIN_X: usize = std::mem::offset_of!(CwBvhNode, child_min_x);
+        const MIN_Y: usize = std::mem::offset_of!(CwBvhNode, child_min_y);
+        const MIN_Z: usize = std::mem::offset_of!(CwBvhNode, child_min_z);
+        const {
+            assert!(std::mem::offset_of!(CwBvhNode, child_max_x) == MIN_X ^ 8);
+            assert!(std::mem::offset_of!(CwBvhNode, child_max_y) == MIN_Y ^ 8);
+            assert!(std::mem::offset_of!(CwBvhNode, child_max_z) == MIN_Z ^ 8);
+            assert!(std::mem::offset_of!(CwBvhNode, p) == 0);
+            assert!(std::mem::offset_of!(CwBvhNode, e) == 12);
+            assert!(std::mem::size_of::<CwBvhNode>() == 80);
+        }
+        let flip = |c: f32| if c < 0.0 { 8 } else { 0 };
+        NodeRay {
+            o: [r.o[0], r.o[1], r.o[2], 0.0],
+            inv: [r.inv[0], r.inv[1], r.inv[2], 0.0],
+            near: [
+                MIN_X ^ flip(r.inv[0]),
+                MIN_Y ^ flip(r.inv[1]),
+                MIN_Z ^ flip(r.inv[2]),
+            ],
+        }
+    }
+}
+
+/// The entry and (scaled) exit distances of the 8 children of `node` (storage order), in AVX2
+/// intrinsics with the arithmetic of [`node_dists`] in the same order (so the same bits):
+/// `_mm256_max_ps(a, b)` is `if a > b { a } else { b }` like [`mx`], `_mm256_min_ps` likewise
+/// [`mn`], and `_mm256_fmadd_ps` rounds once like `mul_add`. A child is hit when entry <= exit.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn slabs_avx2(
+    node: &CwBvhNode,
+    r: &NodeRay,
+    tmax: f32,
+) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+    use std::arch::x86_64::*;
+    let base = (node as *const CwBvhNode).cast::<u8>();
+    // SAFETY: `base` points to the 80 readable bytes of `node`; the 16-byte load at 0 and the
+    // 8-byte loads at the plane offsets (32..80, checked in `NodeRay::new`) stay inside them.
+    // Unaligned loads are used throughout.
+    #[allow(unsafe_code)]
+    let (head, planes) = unsafe {
+        let q = |off: usize| {
+            _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(
+                base.add(off).cast::<__m128i>(),
+            )))
+        };
+        (
+            _mm_loadu_si128(base.cast::<__m128i>()),
+            [
+                q(r.near[0]),
+                q(r.near[1]),
+                q(r.near[2]),
+                q(r.near[0] ^ 8),
+                q(r.near[1] ^ 8),
+                q(r.near[2] ^ 8),
+            ],
+        )
+    };
+    // SAFETY: plain register loads of the two 16-byte arrays.
+    #[allow(unsafe_code)]
+    let (o, inv) = unsafe { (_mm_loadu_ps(r.o.as_ptr()), _mm_loadu_ps(r.inv.as_ptr())) };
+    // Lanes 0-2: p.x, p.y, p.z (f32) and the exponent bytes e[0..3] as f32 powers of two.
+    let p = _mm_castsi128_ps(head);
+    let e = _mm_castsi128_ps(_mm_slli_epi32::<23>(_mm_cvtepu8_epi32(
+        _mm_srli_si128::<12>(head),
+    )));
+    let ai = _mm256_castps128_ps256(_mm_mul_ps(e, inv));
+    let ao = _mm256_castps128_ps256(_mm_mul_ps(_mm_sub_ps(p, o), inv));
+    let lane = |v: __m256, k: i32| _mm256_permutevar8x32_ps(v, _mm256_set1_epi32(k));
+    let (aix, aiy, aiz) = (
+        _mm256_broadcastss_ps(_mm256_castps256_ps128(ai)),
+        lane(ai, 1),
+        lane(ai, 2),
+    );
+    let (aox, aoy, aoz) = (
+        _mm256_broadcastss_ps(_mm256_castps256_ps128(ao)),
+        lane(ao, 1),
+        lane(ao, 2),
+    );
+    let [nx, ny, nz, fx, fy, fz] = planes;
+    let tn = _mm256_max_ps(
+        _mm256_max_ps(_mm256_fmadd_ps(nx, aix, aox), _mm256_fmadd_ps(ny, aiy, aoy)),
+        _mm256_max_ps(_mm256_fmadd_ps(nz, aiz, aoz), _mm256_setzero_ps()),
+    );
+    let tf = _mm256_mul_ps(
+        _mm256_min_ps(
+            _mm256_min_ps(_mm256_fmadd_ps(fx, aix, aox), _mm256_fmadd_ps(fy, aiy, aoy)),
+            _mm256_min_ps(_mm256_fmadd_ps(fz, aiz, aoz), _mm256_set1_ps(tmax)),
+        ),
+        _mm256_set1_ps(ROBUST),
+    );
+    (tn, tf)
+}
+
+/// [`node_dists`] in AVX2 intrinsics (see [`slabs_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn node_dists_avx2(node: &CwBvhNode, r: &NodeRay, tmax: f32) -> (u32, [f32; 8]) {
+    use std::arch::x86_64::*;
+    let (tn, tf) = slabs_avx2(node, r, tmax);
+    let hm = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf)) as u32;
+    let mut out = [0.0f32; 8];
+    // SAFETY: `out` holds 8 f32s.
+    #[allow(unsafe_code)]
+    unsafe {
+        _mm256_storeu_ps(out.as_mut_ptr(), tn)
+    };
+    (hm, out)
+}
+
+/// [`node_hitmask`] in AVX2 intrinsics (see [`slabs_avx2`]): the bits `child_bits << bit_index`
+/// of the hit lanes, ORed across lanes as the portable loop does.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn node_hitmask_avx2(node: &CwBvhNode, r: &NodeRay, oct_inv4: u32, tmax: f32) -> u32 {
+    use std::arch::x86_64::*;
+    let (tn, tf) = slabs_avx2(node, r, tmax);
+    let hit = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf));
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    let cb = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(child_bits8 as i64));
+    let bi = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(bit_index8 as i64));
+    let bits = _mm256_and_si256(_mm256_sllv_epi32(cb, bi), hit);
+    let x = _mm_or_si128(
+        _mm256_castsi256_si128(bits),
+        _mm256_extracti128_si256::<1>(bits),
+    );
+    let x = _mm_or_si128(x, _mm_shuffle_epi32::<0b01_00_11_10>(x));
+    let x = _mm_or_si128(x, _mm_shuffle_epi32::<0b10_11_00_01>(x));
+    _mm_cvtsi128_si32(x) as u32
+}
+
 /// Hit mask of the 8 children of `node` (CWBVH encoding: internal children in the high byte by
 /// traversal priority, leaf triangles in the low 24 bits).
 #[inline(always)]
@@ -563,15 +756,20 @@ fn node_hitmask(node: &CwBvhNode, r: &PreparedRay, oct_inv4: u32, tmax: f32) -> 
 }
 
 #[inline(always)]
-fn occluded_chunk_inline(bvh: &Bvh, rays: &[super::Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
+fn occluded_chunk_inline<const SIMD: bool>(
+    bvh: &Bvh,
+    rays: &[super::Ray],
+    ignore: &[[u32; 2]],
+    out: &mut [bool],
+) {
     for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
         let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
-        *o = bvh.occluded_inline(&pr, *ig);
+        *o = bvh.occluded_inline::<SIMD>(&pr, *ig);
     }
 }
 
 #[inline(always)]
-fn closest_chunk_inline(
+fn closest_chunk_inline<const SIMD: bool>(
     bvh: &Bvh,
     rays: &[super::Ray],
     ignore: &[u32],
@@ -579,32 +777,32 @@ fn closest_chunk_inline(
 ) {
     for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
         let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
-        *o = bvh.closest_inline(&pr, *ig);
+        *o = bvh.closest_inline::<SIMD>(&pr, *ig);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn occluded_avx2(bvh: &Bvh, r: &PreparedRay, ignore: [u32; 2]) -> bool {
-    bvh.occluded_inline(r, ignore)
+    bvh.occluded_inline::<true>(r, ignore)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn closest_avx2(bvh: &Bvh, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
-    bvh.closest_inline(r, ignore)
+    bvh.closest_inline::<true>(r, ignore)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn occluded_chunk_avx2(bvh: &Bvh, rays: &[super::Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
-    occluded_chunk_inline(bvh, rays, ignore, out)
+    occluded_chunk_inline::<true>(bvh, rays, ignore, out)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn closest_chunk_avx2(bvh: &Bvh, rays: &[super::Ray], ignore: &[u32], out: &mut [Option<LeafHit>]) {
-    closest_chunk_inline(bvh, rays, ignore, out)
+    closest_chunk_inline::<true>(bvh, rays, ignore, out)
 }
 
 fn detect_simd() -> bool {
@@ -658,6 +856,56 @@ impl<T: Copy> Stack<T> {
             Some(unsafe { self.a[self.n].assume_init() })
         } else {
             self.spill.pop()
+        }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::visibility::workloads::{icosphere, random_rays};
+
+    /// The AVX2 node test gives the portable one's mask and entry distances bit for bit, on
+    /// every node of an icosphere BVH against random rays (including axis-parallel ones).
+    #[test]
+    fn avx2_node_test_matches_portable() {
+        if !detect_simd() {
+            return;
+        }
+        let bvh = Bvh::build(&icosphere(3), &[]);
+        let mut rays = random_rays(200, 7);
+        for k in 0..3 {
+            let mut d = [0.0f32; 3];
+            d[k] = if k == 1 { -1.0 } else { 1.0 };
+            rays.push(crate::visibility::Ray {
+                origin: glam::Vec3::new(0.1, -0.2, 0.05),
+                dir: glam::Vec3::from_array(d),
+                tmax: f32::INFINITY,
+            });
+        }
+        for ray in &rays {
+            let r = PreparedRay::new(ray.origin, ray.dir, ray.tmax);
+            let nr = NodeRay::new(&r);
+            for node in &bvh.nodes {
+                for tmax in [r.tmax, 0.5] {
+                    let (m0, t0) = node_dists(node, &r, tmax);
+                    // SAFETY: AVX2 and FMA were detected above.
+                    #[allow(unsafe_code)]
+                    let (m1, t1) = unsafe { node_dists_avx2(node, &nr, tmax) };
+                    assert_eq!(m0, m1);
+                    for oct in [0u32, 0x0101_0101, 0x0606_0606, 0x0707_0707] {
+                        #[allow(unsafe_code)]
+                        // SAFETY: AVX2 and FMA were detected above.
+                        let h1 = unsafe { node_hitmask_avx2(node, &nr, oct, tmax) };
+                        assert_eq!(node_hitmask(node, &r, oct, tmax), h1);
+                    }
+                    for i in 0..8 {
+                        if m0 >> i & 1 == 1 {
+                            assert_eq!(t0[i].to_bits(), t1[i].to_bits());
+                        }
+                    }
+                }
+            }
         }
     }
 }
