@@ -33,6 +33,22 @@ for n in 1000 4000 10000; do
   run "pr_hemicube_$n" render --elements $n --form-factors hemicube --solver southwell \
     --tolerance 0.01 -o "$OUT/pr$n.png" --direct mesh
 done
+# The hemicube's error on the same mesh: object radiosity against the exact matrix (issue 4).
+"$BIN" solve --elements 10000 --form-factors exact --tolerance 1e-6 $T -q -o "$OUT/obj_exact.json"
+"$BIN" solve --elements 10000 --form-factors hemicube --tolerance 1e-6 $T -q -o "$OUT/obj_hemi_gs.json"
+"$BIN" solve --elements 10000 --form-factors hemicube --solver southwell --tolerance 0.01 $T -q \
+  -o "$OUT/obj_hemi_pr.json"
+python3 - "$OUT" <<'EOF'
+import json, sys
+d = sys.argv[1]
+load = lambda n: {o["name"]: o["radiosity"] for o in json.load(open(f"{d}/{n}.json"))["objects"]}
+ex = load("obj_exact")
+for name in ("obj_hemi_gs", "obj_hemi_pr"):
+    got = load(name)
+    worst = max((abs(sum(got[k]) - sum(v)) / sum(v), k) for k, v in ex.items() if k != "light")
+    print(f"{name:<12} vs exact (10k elements, object radiosity summed over RGB): worst "
+          f"{100 * worst[0]:.2f}% ({worst[1]})")
+EOF
 if [ -f bench/out/mitsuba/cornell_128.npy ]; then
   python3 bench/mitsuba/compare.py --scene "$SCENE" --quality default
   python3 bench/mitsuba/radiosity_time_to_error.py "$SCENE" --mitsuba
