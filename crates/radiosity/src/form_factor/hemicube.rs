@@ -135,7 +135,7 @@
 //! 0.75 vs 1.86 ms per row on one core), 19% of the polygons have no pixel centre in their
 //! box and most of the others a box of 2 x 2 to 4 x 4. A column ([`FormFactorMethod::column`]) is the row scaled by
 //! stored inverse areas. Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128)
-//! plus 10 bytes per mesh vertex, and the mesh copy.
+//! plus 10 bytes per mesh vertex and 160 bytes per surface drawn whole, and the mesh copy.
 //!
 //! # Errors (limits), measured
 //!
@@ -165,7 +165,8 @@
 //! | 512 | +0.009% | -0.002% | +0.009% | -0.017% | +0.037% | -0.008% |
 //! | 1024 | +0.038% | -0.010% | +0.009% | +0.042% | +0.037% | -0.011% |
 //!
-//! (Release profile, with the snapped integer rasteriser; plates 20 x 20 sender elements, discs
+//! (Release profile, with the snapped integer rasteriser, the same to the last digit with
+//! surfaces drawn whole and with elements one by one; plates 20 x 20 sender elements, discs
 //! equal-area 24-gons. Beyond res ~256 the rest is the midpoint rule over the sender,
 //! ~0.01-0.04%, not the pixels. Jitter smooths the low-res zig-zag of the parallel case,
 //! 8 -> 32: -1.8/-0.16/-0.47% become -1.1/-0.27/-0.04%. Against the earlier f64 scanline
