@@ -135,7 +135,7 @@
 //! 0.75 vs 1.86 ms per row on one core), 19% of the polygons have no pixel centre in their
 //! box and most of the others a box of 2 x 2 to 4 x 4. A column ([`FormFactorMethod::column`]) is the row scaled by
 //! stored inverse areas. Memory: `3 res^2 x 8` bytes per worker thread (384 KiB at res 128)
-//! plus 10 bytes per mesh vertex and 160 bytes per surface drawn whole, and the mesh copy.
+//! plus 10 bytes per mesh vertex and ~180 bytes per surface drawn whole, and the mesh copy.
 //!
 //! # Errors (limits), measured
 //!
