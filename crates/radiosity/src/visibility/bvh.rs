@@ -865,6 +865,64 @@ mod tests {
     use super::*;
     use crate::visibility::workloads::{icosphere, random_rays};
 
+    /// Whole traversals, AVX2 against the portable fallback (what a CPU without AVX2/FMA
+    /// runs): the same answer for every ray, occlusion with and without ignored ids, closest
+    /// hit to the bit, on an icosphere from inside and outside, with and without a `tmax`.
+    #[test]
+    fn avx2_traversal_matches_portable() {
+        if !detect_simd() {
+            return;
+        }
+        let tris = icosphere(4);
+        let ids: Vec<u32> = (0..tris.len() as u32).map(|k| k / 2).collect();
+        let simd = Bvh::build(&tris, &ids);
+        let mut portable = Bvh::build(&tris, &ids);
+        portable.simd = false;
+        let mut rays = random_rays(3000, 11);
+        for (k, r) in rays.iter_mut().enumerate() {
+            if k % 3 == 0 {
+                r.tmax = 0.7;
+            }
+        }
+        let n = rays.len();
+        let ign_occ: Vec<[u32; 2]> = (0..n)
+            .map(|k| {
+                if k % 2 == 0 {
+                    [u32::MAX; 2]
+                } else {
+                    [k as u32 % 300, 7]
+                }
+            })
+            .collect();
+        let ign_hit: Vec<u32> = (0..n)
+            .map(|k| if k % 2 == 0 { u32::MAX } else { k as u32 % 300 })
+            .collect();
+        let (mut oa, mut ob) = (vec![false; n], vec![false; n]);
+        simd.occluded_chunk(&rays, &ign_occ, &mut oa);
+        portable.occluded_chunk(&rays, &ign_occ, &mut ob);
+        assert_eq!(oa, ob);
+        assert!(oa.iter().any(|&o| o) && oa.iter().any(|&o| !o));
+        let (mut ha, mut hb) = (vec![None; n], vec![None; n]);
+        simd.closest_chunk(&rays, &ign_hit, &mut ha);
+        portable.closest_chunk(&rays, &ign_hit, &mut hb);
+        let key = |bvh: &Bvh, h: &Option<LeafHit>| {
+            h.map(|h| {
+                (
+                    bvh.orig(h.prim),
+                    h.t.to_bits(),
+                    h.u.to_bits(),
+                    h.v.to_bits(),
+                )
+            })
+        };
+        let mut hits = 0;
+        for k in 0..n {
+            assert_eq!(key(&simd, &ha[k]), key(&portable, &hb[k]), "ray {k}");
+            hits += ha[k].is_some() as usize;
+        }
+        assert!(hits > n / 10, "{hits} of {n}");
+    }
+
     /// The AVX2 node test gives the portable one's mask and entry distances bit for bit, on
     /// every node of an icosphere BVH against random rays (including axis-parallel ones).
     #[test]
