@@ -305,9 +305,6 @@ impl Elem {
 /// polygon the grid covers.
 #[derive(Clone, Copy, Debug)]
 struct SurfaceRec {
-    /// Corner vertices (indices into the vertex array), `len` of them.
-    corners: [u32; 4],
-    len: u32,
     /// The surface's first element and element count.
     first: u32,
     count: u32,
@@ -365,8 +362,6 @@ impl SurfaceRec {
             return None;
         }
         Some(SurfaceRec {
-            corners,
-            len: len as u32,
             first,
             count,
             grid,
@@ -396,46 +391,48 @@ struct Slot {
     first: u32,
     grid: Grid,
     k: [DVec3; 6],
-    /// Quads: the sign of `beta + gamma` over the surface, for u and v.
+    /// Quads: the sign of `beta + gamma` over the surface, for u and v (unused for triangles).
     sigma: [f64; 2],
 }
 
 impl Slot {
     fn new(rec: &SurfaceRec, loc: &[DVec3; 4]) -> Slot {
         let [l0, l1, l2, l3] = *loc;
-        let k = match rec.grid {
-            Grid::Quad { .. } => [
-                l0.cross(l3),
-                l0.cross(l2 - l3) + (l1 - l0).cross(l3),
-                (l1 - l0).cross(l2 - l3),
-                l0.cross(l1),
-                l0.cross(l2 - l1) + (l3 - l0).cross(l1),
-                (l3 - l0).cross(l2 - l1),
-            ],
+        let (k, sigma) = match rec.grid {
+            Grid::Quad { .. } => {
+                let k = [
+                    l0.cross(l3),
+                    l0.cross(l2 - l3) + (l1 - l0).cross(l3),
+                    (l1 - l0).cross(l2 - l3),
+                    l0.cross(l1),
+                    l0.cross(l2 - l1) + (l3 - l0).cross(l1),
+                    (l3 - l0).cross(l2 - l1),
+                ];
+                // The sign of f(1) - f(0) is the same at every point inside the surface (f(0)
+                // and f(1) keep theirs: the point stays on one side of each edge); take it at
+                // the centre.
+                let centre = 0.25 * (l0 + l1 + l2 + l3);
+                let sign = |x: f64| if x >= 0.0 { 1.0 } else { -1.0 };
+                let sigma = [
+                    sign((k[1] + k[2]).dot(centre)),
+                    sign((k[4] + k[5]).dot(centre)),
+                ];
+                (k, sigma)
+            }
             Grid::Tri { .. } => {
                 let (e1, e2) = (l1 - l0, l2 - l0);
-                [
-                    l0.cross(e2),
-                    l0.cross(e1),
-                    e1.cross(e2),
-                    DVec3::ZERO,
-                    DVec3::ZERO,
-                    DVec3::ZERO,
-                ]
+                let z = DVec3::ZERO;
+                (
+                    [l0.cross(e2), l0.cross(e1), e1.cross(e2), z, z, z],
+                    [0.0; 2],
+                )
             }
         };
-        // The sign of f(1) - f(0) is the same at every point inside the surface (f(0) and
-        // f(1) keep theirs: the point stays on one side of each edge); take it at the centre.
-        let centre = 0.25 * (l0 + l1 + l2 + l3);
-        let sign = |x: f64| if x >= 0.0 { 1.0 } else { -1.0 };
         Slot {
             first: rec.first,
             grid: rec.grid,
             k,
-            sigma: [
-                sign((k[1] + k[2]).dot(centre)),
-                sign((k[4] + k[5]).dot(centre)),
-            ],
+            sigma,
         }
     }
 
@@ -452,19 +449,9 @@ impl Slot {
         dl: &[f32],
         out: &mut [f32],
     ) -> usize {
-        let Grid::Quad { nu, nv, .. } = self.grid else {
-            let mut n = 0;
-            let mut r = ray;
-            for (key, &d) in line.iter_mut().zip(dl) {
-                if *key as u32 != id {
-                    break;
-                }
-                *key = 0;
-                out[self.element(r)] += d;
-                r += dc;
-                n += 1;
-            }
-            return n;
+        let (nu, nv) = match self.grid {
+            Grid::Quad { nu, nv, .. } => (nu, nv),
+            Grid::Tri { n: cells, .. } => return self.tri_run(cells, ray, dc, id, line, dl, out),
         };
         let k = &self.k;
         let coef = |m: usize| [k[m].dot(ray), k[m + 1].dot(ray), k[m + 2].dot(ray)];
@@ -478,7 +465,7 @@ impl Slot {
                 break;
             }
             *key = 0;
-            out[first + v.cell() * nu + u.cell()] += d;
+            out[first + Grid::quad_cell(nu, u.cell(), v.cell())] += d;
             u.step();
             v.step();
             n += 1;
@@ -486,30 +473,45 @@ impl Slot {
         n
     }
 
-    /// The element (mesh index) the ray `r` meets; clamped into the grid for rays that
-    /// rounding put just outside the surface.
+    /// [`Slot::run`] for a triangle grid of `cells` per edge: the barycentric cell per pixel.
+    #[allow(clippy::too_many_arguments)]
+    fn tri_run(
+        &self,
+        cells: u32,
+        ray: DVec3,
+        dc: DVec3,
+        id: u32,
+        line: &mut [u64],
+        dl: &[f32],
+        out: &mut [f32],
+    ) -> usize {
+        let (mut n, mut r) = (0, ray);
+        for (key, &d) in line.iter_mut().zip(dl) {
+            if *key as u32 != id {
+                break;
+            }
+            *key = 0;
+            out[self.tri_element(cells, r)] += d;
+            r += dc;
+            n += 1;
+        }
+        n
+    }
+
+    /// The element (mesh index) of this triangle grid (`n` per edge) that the ray `r` meets; clamped into the
+    /// grid for rays that rounding put just outside the surface.
     #[inline]
-    fn element(&self, r: DVec3) -> usize {
+    fn tri_element(&self, n: u32, r: DVec3) -> usize {
         let k = &self.k;
-        let local = match self.grid {
-            Grid::Quad { nu, nv, .. } => {
-                let i = strip(k[0].dot(r), k[1].dot(r), k[2].dot(r), nu);
-                let j = strip(k[3].dot(r), k[4].dot(r), k[5].dot(r), nv);
-                j * nu as usize + i
-            }
-            Grid::Tri { n, .. } => {
-                let nn = n as i64;
-                let s = n as f64 / k[2].dot(r);
-                let a = -k[0].dot(r) * s;
-                let b = k[1].dot(r) * s;
-                // (`as` truncates and saturates, NaN to 0; the clamps do the rest.)
-                let ib = (b as i64).clamp(0, nn - 1);
-                let ia = (a as i64).clamp(0, nn - 1 - ib);
-                let down = ia + ib + 1 < nn && (a - ia as f64) + (b - ib as f64) >= 1.0;
-                (2 * ib * nn - ib * ib + 2 * ia + down as i64) as usize
-            }
-        };
-        self.first as usize + local
+        let nn = n as i64;
+        let s = n as f64 / k[2].dot(r);
+        let a = -k[0].dot(r) * s;
+        let b = k[1].dot(r) * s;
+        // (`as` truncates and saturates, NaN to 0; the clamps do the rest.)
+        let ib = (b as i64).clamp(0, nn - 1);
+        let ia = (a as i64).clamp(0, nn - 1 - ib);
+        let down = ia + ib + 1 < nn && (a - ia as f64) + (b - ib as f64) >= 1.0;
+        self.first as usize + Grid::tri_cell(n as usize, ia as usize, ib as usize, down)
     }
 }
 
@@ -1036,11 +1038,11 @@ impl Hemicube {
         let count = rec.count as u64;
         ctx.stats.elements_tested += count;
         let h = rec.offset - rec.normal.dot(fr.c);
-        let m = rec.len as usize;
+        let (corners, m) = rec.grid.corners();
         let mut loc = [DVec3::ZERO; 4];
         let (mut and_out, mut or_out, mut up) = (u16::MAX, 0u16, false);
         for k in 0..m {
-            let p = local(fr, self.positions[rec.corners[k] as usize]);
+            let p = local(fr, self.positions[corners[k] as usize]);
             let code = outcode(p.x, p.y, p.z);
             and_out &= code;
             or_out |= code;

@@ -105,6 +105,20 @@ impl Grid {
         out
     }
 
+    /// The element (index within the surface) of quad cell `(i, j)`: column `i` along
+    /// `c0 -> c1`, row `j` along `c0 -> c3`, of a grid `nu` columns wide.
+    #[inline]
+    pub fn quad_cell(nu: usize, i: usize, j: usize) -> usize {
+        j * nu + i
+    }
+
+    /// The element (index within the surface) of triangle cell `(a, b)` of an `n` grid: its
+    /// upright triangle, or with `down` the one after it (which exists when `a + b + 1 < n`).
+    #[inline]
+    pub fn tri_cell(n: usize, a: usize, b: usize, down: bool) -> usize {
+        2 * b * n - b * b + 2 * a + down as usize
+    }
+
     /// Number of elements.
     pub fn elements(&self) -> usize {
         match *self {
@@ -526,18 +540,40 @@ mod tests {
                     mesh.surface_polys[s].v[k]
                 );
             }
-            if let Grid::Tri { n, .. } = *grid {
-                tris += 1;
-                // Element 2 b n - b^2 + 2 a is the upright triangle of cell (a, b).
-                let (a, b) = (n as usize / 2, n as usize / 3);
-                let e = range.start as usize + 2 * b * n as usize - b * b + 2 * a;
-                let p = mesh.positions[mesh.elements[e][0] as usize];
-                let c = &mesh.surface_polys[s].v;
-                let want = c[0]
-                    + (a as f64 / n as f64) * (c[1] - c[0])
-                    + (b as f64 / n as f64) * (c[2] - c[0]);
-                assert!(p.distance(want) < 1e-9, "{p} vs {want}");
+            // Every cell names its element; the first vertex of each is the cell's corner.
+            let c = &mesh.surface_polys[s].v;
+            let mut k = 0;
+            match *grid {
+                Grid::Quad { nu, nv, .. } => {
+                    for j in 0..nv as usize {
+                        for i in 0..nu as usize {
+                            assert_eq!(Grid::quad_cell(nu as usize, i, j), k);
+                            k += 1;
+                        }
+                    }
+                }
+                Grid::Tri { n, .. } => {
+                    tris += 1;
+                    let n = n as usize;
+                    for b in 0..n {
+                        for a in 0..n - b {
+                            assert_eq!(Grid::tri_cell(n, a, b, false), k);
+                            let e = range.start as usize + k;
+                            let p = mesh.positions[mesh.elements[e][0] as usize];
+                            let want = c[0]
+                                + (a as f64 / n as f64) * (c[1] - c[0])
+                                + (b as f64 / n as f64) * (c[2] - c[0]);
+                            assert!(p.distance(want) < 1e-9, "{p} vs {want}");
+                            k += 1;
+                            if a + b + 1 < n {
+                                assert_eq!(Grid::tri_cell(n, a, b, true), k);
+                                k += 1;
+                            }
+                        }
+                    }
+                }
             }
+            assert_eq!(k, range.len());
         }
         assert!(tris > 0, "the Cornell red wall is two triangles");
     }
