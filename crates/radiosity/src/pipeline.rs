@@ -178,13 +178,20 @@ impl Solved {
     }
 }
 
-/// Meshes, computes form factors and solves.
+/// Meshes (with `opts.mesh`), computes form factors and solves.
 pub fn solve_scene(scene: &Scene, opts: &SolveOptions, progress: &dyn Progress) -> Result<Solved> {
-    let mut timings = Timings::default();
     let t = Instant::now();
     let mesh = Mesh::subdivide(scene, opts.mesh)?;
-    timings.mesh = t.elapsed().as_secs_f64();
+    let mesh_s = t.elapsed().as_secs_f64();
+    let mut solved = solve_mesh(mesh, opts, progress)?;
+    solved.timings.mesh = mesh_s;
+    Ok(solved)
+}
 
+/// Computes form factors and solves on a mesh already made (`opts.mesh` is not used): what
+/// [`solve_scene`] does after meshing, for callers that hold a mesh (Python, tests).
+pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> Result<Solved> {
+    let mut timings = Timings::default();
     let t = Instant::now();
     let occ = Occluders::from_mesh(&mesh);
     timings.bvh = t.elapsed().as_secs_f64();

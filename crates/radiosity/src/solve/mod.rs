@@ -67,16 +67,40 @@ pub enum SolverKind {
     GaussSeidel,
     /// Southwell progressive refinement (shooting).
     Southwell,
+    /// Monte Carlo shooting (stochastic relaxation, power formulation): no form factors,
+    /// rays cast from the scene's geometry (`solve/mc_shooting.rs`).
+    McShooting,
+    /// Monte Carlo gathering (stochastic Jacobi): no form factors (`solve/mc_gathering.rs`).
+    McGathering,
 }
 
 impl SolverKind {
-    /// Every solver, in the order of the table above.
+    /// Every solver that iterates a [`Transport`] (form factors), in the order of the table
+    /// above: what [`new_solver`] and [`solve`] accept.
     pub const ALL: [SolverKind; 4] = [
         SolverKind::Direct,
         SolverKind::Jacobi,
         SolverKind::GaussSeidel,
         SolverKind::Southwell,
     ];
+
+    /// The Monte Carlo solvers: they need the mesh and its rays, not a [`Transport`], and run
+    /// through [`crate::pipeline`].
+    pub const MONTE_CARLO: [SolverKind; 2] = [SolverKind::McShooting, SolverKind::McGathering];
+
+    /// Every solver name, form-factor solvers first (the one table the CLI and Python use).
+    pub fn names() -> Vec<&'static str> {
+        Self::ALL
+            .iter()
+            .chain(Self::MONTE_CARLO.iter())
+            .map(|k| k.name())
+            .collect()
+    }
+
+    /// Whether the solver samples the transport by rays instead of using form factors.
+    pub fn is_monte_carlo(self) -> bool {
+        Self::MONTE_CARLO.contains(&self)
+    }
 
     /// The solver's name, as accepted by [`FromStr`].
     pub fn name(self) -> &'static str {
@@ -85,6 +109,8 @@ impl SolverKind {
             SolverKind::Jacobi => "jacobi",
             SolverKind::GaussSeidel => "gauss-seidel",
             SolverKind::Southwell => "southwell",
+            SolverKind::McShooting => "mc-shooting",
+            SolverKind::McGathering => "mc-gathering",
         }
     }
 }
@@ -107,15 +133,13 @@ impl FromStr for SolverKind {
             "jacobi" => SolverKind::Jacobi,
             "gauss-seidel" | "gauss_seidel" | "gs" => SolverKind::GaussSeidel,
             "southwell" | "progressive" => SolverKind::Southwell,
+            "mc-shooting" | "mc_shooting" => SolverKind::McShooting,
+            "mc-gathering" | "mc_gathering" => SolverKind::McGathering,
             _ => {
                 return Err(Error::UnknownName {
                     kind: "solver",
                     name: s.to_string(),
-                    valid: SolverKind::ALL
-                        .iter()
-                        .map(|k| k.name())
-                        .collect::<Vec<_>>()
-                        .join(", "),
+                    valid: SolverKind::names().join(", "),
                 })
             }
         };
@@ -367,6 +391,12 @@ pub fn new_solver<'a>(
             Box::new(gauss_seidel::GaussSeidel::new(system, transport, params)?)
         }
         SolverKind::Southwell => Box::new(southwell::Southwell::new(system, transport, params)?),
+        SolverKind::McShooting | SolverKind::McGathering => {
+            return Err(Error::InvalidArgument(format!(
+                "{kind} samples the scene by rays and takes no form factors: run it through \
+                 pipeline::solve_mesh"
+            )))
+        }
     })
 }
 
@@ -424,7 +454,7 @@ mod tests {
 
     #[test]
     fn names_round_trip() {
-        for k in SolverKind::ALL {
+        for k in SolverKind::ALL.into_iter().chain(SolverKind::MONTE_CARLO) {
             assert_eq!(k.to_string().parse::<SolverKind>().unwrap(), k);
         }
         assert_eq!(
@@ -435,7 +465,10 @@ mod tests {
             Err(Error::UnknownName { kind, name, valid }) => {
                 assert_eq!(kind, "solver");
                 assert_eq!(name, "newton");
-                assert_eq!(valid, "direct, jacobi, gauss-seidel, southwell");
+                assert_eq!(
+                    valid,
+                    "direct, jacobi, gauss-seidel, southwell, mc-shooting, mc-gathering"
+                );
             }
             other => panic!("expected UnknownName, got {other:?}"),
         }
