@@ -8,6 +8,7 @@ use radiosity::form_factor::METHOD_NAMES;
 use radiosity::io::{self, Display, Tonemap};
 use radiosity::pipeline::{self, Quality, SolveOptions, Timings};
 use radiosity::render::{self, RenderParams, Shading};
+use radiosity::sampling::Sampler;
 use radiosity::solve::SolverKind;
 use radiosity::{Camera, Error, MeshParams, Result, Scene};
 use std::path::PathBuf;
@@ -19,12 +20,14 @@ pub struct SolveArgs {
     /// A scene file (.obj) or a built-in scene name (cornell).
     #[arg(default_value = "cornell")]
     pub scene: String,
-    /// Solver: direct, jacobi, gauss-seidel, southwell.
-    #[arg(long, default_value = "gauss-seidel")]
+    /// Solver: direct, jacobi, gauss-seidel, southwell, mc-shooting, mc-gathering; `auto`
+    /// (the default) picks exact form factors with gauss-seidel on small meshes and Monte Carlo
+    /// on large ones, and says which.
+    #[arg(long, default_value = "auto")]
     pub solver: String,
-    /// Form-factor method.
-    #[arg(long, default_value = "exact", value_parser = clap::builder::PossibleValuesParser::new(METHOD_NAMES))]
-    pub form_factors: String,
+    /// Form-factor method (not used by the Monte Carlo solvers).
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(METHOD_NAMES))]
+    pub form_factors: Option<String>,
     /// Longest element edge, in scene units (overrides the quality's mesh).
     #[arg(long, value_name = "L", conflicts_with = "elements")]
     pub max_edge: Option<f64>,
@@ -34,9 +37,16 @@ pub struct SolveArgs {
     /// Quality preset: mesh size, visibility samples, tolerance, image samples.
     #[arg(long, default_value = "default", value_parser = ["preview", "default", "high"])]
     pub quality: String,
-    /// Stop when the relative residual (southwell: unshot power fraction) is below this.
+    /// Stop when the relative residual (southwell: unshot power fraction; mc-*: the estimated
+    /// relative RMS error of the element radiosities) is below this.
     #[arg(long)]
     pub tolerance: Option<f64>,
+    /// Monte Carlo solvers: a fixed total of rays instead of a tolerance.
+    #[arg(long, value_name = "N")]
+    pub rays: Option<u64>,
+    /// Monte Carlo solvers: Owen-scrambled Sobol points or independent random ones.
+    #[arg(long, default_value = "sobol", value_parser = ["random", "sobol"])]
+    pub sampler: String,
     /// Most solver steps.
     #[arg(long, default_value_t = 1000)]
     pub max_iterations: usize,
@@ -44,9 +54,10 @@ pub struct SolveArgs {
     /// 1 for the others.
     #[arg(long)]
     pub overrelaxation: Option<f64>,
-    /// Visibility samples per element side (overrides the quality's).
-    #[arg(long)]
-    pub rays: Option<usize>,
+    /// Exact and adaptive form factors: visibility samples per element side (overrides the
+    /// quality's).
+    #[arg(long, value_name = "K")]
+    pub visibility_rays: Option<usize>,
     /// Hemicube resolution (pixels across the top face; even).
     #[arg(long, default_value_t = 128)]
     pub hemicube_res: usize,
@@ -66,6 +77,9 @@ pub struct SolveArgs {
     /// Write phase timings, counts and solver statistics to this JSON file.
     #[arg(long, value_name = "FILE.json")]
     pub stats: Option<PathBuf>,
+    /// Write every element's radiosity as an (n, 3) float64 .npy, in mesh order.
+    #[arg(long, value_name = "B.npy")]
+    pub elements_out: Option<PathBuf>,
     /// No progress bars and no summary line.
     #[arg(short, long)]
     pub quiet: bool,
@@ -84,19 +98,39 @@ impl SolveArgs {
         } else if let Some(n) = self.elements {
             o.mesh = MeshParams::Elements(n);
         }
-        o.method = self.form_factors.clone();
-        o.solver = self.solver.parse::<SolverKind>()?;
+        if let Some(m) = &self.form_factors {
+            o.method = m.clone();
+        }
+        if self.solver.trim().eq_ignore_ascii_case("auto") {
+            // An explicit form-factor method means a form-factor solver.
+            o.auto_solver = self.form_factors.is_none();
+        } else {
+            o.solver = self.solver.parse::<SolverKind>()?;
+        }
         if let Some(t) = self.tolerance {
             o.solve.tolerance = t;
+            o.monte_carlo.tolerance = t;
+        }
+        o.monte_carlo.rays = self.rays;
+        o.monte_carlo.sampler = Sampler::from_name(&self.sampler)?;
+        o.monte_carlo.seed = self.seed;
+        if self.rays.is_some() && !o.solver.is_monte_carlo() && !o.auto_solver {
+            return Err(Error::InvalidArgument(format!(
+                "--rays is the ray budget of the Monte Carlo solvers, not of {}; use \
+                 --visibility-rays for the samples per element side of exact form factors",
+                o.solver
+            )));
         }
         o.solve.max_iterations = self.max_iterations;
         o.solve.overrelaxation = self.overrelaxation.unwrap_or(match o.solver {
             SolverKind::Southwell => radiosity::solve::southwell::DEFAULT_OVERRELAXATION,
             _ => 1.0,
         });
-        if let Some(r) = self.rays {
+        if let Some(r) = self.visibility_rays {
             if r == 0 {
-                return Err(Error::InvalidArgument("--rays must be at least 1".into()));
+                return Err(Error::InvalidArgument(
+                    "--visibility-rays must be at least 1".into(),
+                ));
             }
             o.settings.exact.rays_per_side = r;
             o.settings.adaptive.rays_per_side = r;
@@ -143,6 +177,10 @@ fn run_solve(a: &SolveArgs, indirect: bool) -> Result<Run> {
     let bar = Bar::new(a.quiet);
     let mut solved = pipeline::solve_scene(&scene, &opts, &bar)?;
     solved.timings.load = load;
+    if let Some(path) = &a.elements_out {
+        let b = &solved.solution.b;
+        io::write_atomic(path, |w| io::factors::write_vec3_npy(w, b))?;
+    }
     if !a.quiet && !solved.solution.converged {
         eprintln!(
             "warning: {} stopped after {} steps at residual {:.2e} (tolerance {:.1e})",
@@ -175,6 +213,16 @@ fn stats_json(run: &Run, timings: &Timings, extra: serde_json::Value) -> serde_j
         "converged": s.solution.converged,
         "residual_history": s.solution.history,
     });
+    if let (Some(obj), Some(mc)) = (v.as_object_mut(), &s.monte_carlo) {
+        obj.insert(
+            "estimated_relative_error".into(),
+            mc.estimated_relative_error.into(),
+        );
+        obj.insert("rays".into(), mc.rays.into());
+        obj.insert("rays_per_second".into(), mc.rays_per_second.into());
+        obj.insert("batches".into(), mc.batches.into());
+        obj.insert("sampler".into(), mc.sampler.into());
+    }
     if let (Some(obj), serde_json::Value::Object(more)) = (v.as_object_mut(), extra) {
         obj.extend(more);
     }
@@ -187,15 +235,36 @@ fn write_json(path: &std::path::Path, v: &serde_json::Value) -> Result<()> {
 
 fn summary(run: &Run, what: &str, timings: &Timings) {
     let s = &run.solved;
+    let how = match &s.monte_carlo {
+        Some(mc) => format!(
+            "{} {} batches, {} rays ({:.1} Mrays/s, sampler {}), estimated error {:.2}%",
+            s.solution.solver,
+            mc.batches,
+            mc.rays,
+            mc.rays_per_second / 1e6,
+            mc.sampler,
+            100.0 * mc.estimated_relative_error
+        ),
+        None => format!(
+            "{} form factors, {} {} steps (residual {:.1e})",
+            s.method, s.solution.solver, s.solution.iterations, s.solution.residual
+        ),
+    };
     eprintln!(
-        "{what}: {} elements, {} {} steps (residual {:.1e}), form factors {:.2} s, solve {:.2} s{}, total {:.2} s",
+        "{what}: {} elements, {how}{}, form factors {:.2} s, solve {:.2} s{}, total {:.2} s",
         s.mesh.len(),
-        s.solution.solver,
-        s.solution.iterations,
-        s.solution.residual,
+        if s.auto {
+            " (chosen by --solver auto)"
+        } else {
+            ""
+        },
         timings.form_factors,
         timings.solve,
-        if timings.render > 0.0 { format!(", render {:.2} s", timings.render) } else { String::new() },
+        if timings.render > 0.0 {
+            format!(", render {:.2} s", timings.render)
+        } else {
+            String::new()
+        },
         run.start.elapsed().as_secs_f64()
     );
 }

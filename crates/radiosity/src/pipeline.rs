@@ -11,7 +11,11 @@ use crate::ids::ElementId;
 use crate::mesh::{Mesh, MeshParams};
 use crate::progress::Progress;
 use crate::scene::Scene;
-use crate::solve::{self, Solution, SolveParams, SolverKind, System};
+use crate::solve::mc_gathering::McGathering;
+use crate::solve::mc_shooting::McShooting;
+use crate::solve::monte_carlo::MonteCarloParams;
+use crate::solve::{self, Solution, SolveParams, Solver, SolverKind, System};
+use crate::transport::stochastic::{Emitters, RayTransport};
 use crate::transport::{DenseTransport, OnDemand, RowScaled, Transport};
 use crate::visibility::Visibility;
 use glam::DVec3;
@@ -76,6 +80,15 @@ impl Quality {
         }
     }
 
+    /// Relative RMS error the Monte Carlo solvers aim at.
+    pub fn mc_tolerance(self) -> f64 {
+        match self {
+            Quality::Preview => 0.05,
+            Quality::Default => 0.02,
+            Quality::High => 0.01,
+        }
+    }
+
     /// Visibility samples per element side of the preset.
     pub fn rays_per_side(self) -> usize {
         match self {
@@ -99,6 +112,11 @@ pub struct SolveOptions {
     pub solver: SolverKind,
     /// Its parameters.
     pub solve: SolveParams,
+    /// Parameters of the Monte Carlo solvers (`mc-shooting`, `mc-gathering`).
+    pub monte_carlo: MonteCarloParams,
+    /// Choose solver and method from the mesh size ([`auto_choice`]) instead of `solver` and
+    /// `method`.
+    pub auto_solver: bool,
     /// Store the form-factor matrix (`Some(false)`: compute rows and columns on demand, memory
     /// O(n)); `None`: store it unless the solver shoots with a method that gives rows cheaply.
     pub store_matrix: Option<bool>,
@@ -126,6 +144,11 @@ impl SolveOptions {
                 tolerance: q.tolerance(),
                 ..SolveParams::default()
             },
+            monte_carlo: MonteCarloParams {
+                tolerance: q.mc_tolerance(),
+                ..MonteCarloParams::default()
+            },
+            auto_solver: false,
             store_matrix: None,
             matrix_limit_bytes: form_factor::DEFAULT_MATRIX_LIMIT_BYTES,
             indirect: false,
@@ -161,8 +184,14 @@ pub struct Solved {
     pub timings: Timings,
     /// Shadow rays cast for form factors.
     pub shadow_rays: u64,
+    /// Monte Carlo statistics (for `mc-shooting`, `mc-gathering`).
+    pub monte_carlo: Option<McStats>,
     /// Whether the matrix was stored.
     pub stored_matrix: bool,
+    /// The form-factor method used (`"none"` for Monte Carlo).
+    pub method: String,
+    /// Whether solver and method were chosen by [`auto_choice`].
+    pub auto: bool,
     /// Per element, the indirect irradiance (when [`SolveOptions::indirect`]).
     pub indirect: Option<Vec<DVec3>>,
     /// Per element, the area the system used: the exposed area ([`crate::exposure`]), or the
@@ -178,6 +207,22 @@ impl Solved {
     }
 }
 
+/// What a Monte Carlo solve reports besides the radiosity.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct McStats {
+    /// Estimated relative RMS error of the element radiosities (90% bound,
+    /// [`crate::solve::monte_carlo`]).
+    pub estimated_relative_error: f64,
+    /// Rays cast by the solver.
+    pub rays: u64,
+    /// Rays per second of solve time.
+    pub rays_per_second: f64,
+    /// Independent batches combined.
+    pub batches: usize,
+    /// The sampler's name.
+    pub sampler: &'static str,
+}
+
 /// Meshes (with `opts.mesh`), computes form factors and solves.
 pub fn solve_scene(scene: &Scene, opts: &SolveOptions, progress: &dyn Progress) -> Result<Solved> {
     let t = Instant::now();
@@ -188,19 +233,44 @@ pub fn solve_scene(scene: &Scene, opts: &SolveOptions, progress: &dyn Progress) 
     Ok(solved)
 }
 
+/// Largest mesh [`auto_choice`] solves with exact form factors: at 4,000 elements the exact
+/// method and Gauss-Seidel take about 3 s here and grow as `n^2`; Monte Carlo grows as `n`.
+pub const AUTO_EXACT_MAX_ELEMENTS: usize = 6_000;
+
+/// The solver and form-factor method `--solver auto` takes for a mesh of `n` elements: exact
+/// form factors with Gauss-Seidel up to [`AUTO_EXACT_MAX_ELEMENTS`], Monte Carlo gathering
+/// beyond.
+pub fn auto_choice(n: usize) -> (SolverKind, &'static str) {
+    if n <= AUTO_EXACT_MAX_ELEMENTS {
+        (SolverKind::GaussSeidel, "exact")
+    } else {
+        (SolverKind::McGathering, "none")
+    }
+}
+
 /// Computes form factors and solves on a mesh already made (`opts.mesh` is not used): what
 /// [`solve_scene`] does after meshing, for callers that hold a mesh (Python, tests).
 pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> Result<Solved> {
+    let mut chosen = opts.clone();
+    if opts.auto_solver {
+        let (solver, method) = auto_choice(mesh.len());
+        chosen.solver = solver;
+        if method != "none" {
+            chosen.method = method.into();
+        }
+    }
+    let opts = &chosen;
     let mut timings = Timings::default();
     let t = Instant::now();
     let occ = Occluders::from_mesh(&mesh);
     timings.bvh = t.elapsed().as_secs_f64();
 
-    let method = form_factor::method_by_name(&opts.method, &mesh, &occ, &opts.settings)?;
+    let mc = opts.solver.is_monte_carlo();
     let rho = mesh.rho();
     let emission = mesh.emission();
     let t = Instant::now();
-    let (areas, scale) = if opts.exposure && opts.method != "hemicube" {
+    // Monte Carlo rays carry the blocked rays exposure relies on, as the area integrals do.
+    let (areas, scale) = if opts.exposure && (mc || opts.method != "hemicube") {
         let x = exposure::exposed_fractions(&mesh, &occ.vis, opts.settings.exact.seed);
         let a = exposure::exposed_areas(&mesh.area, &x);
         let s: Vec<f64> = mesh
@@ -215,6 +285,25 @@ pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> R
     };
     timings.bvh += t.elapsed().as_secs_f64();
     let system = System::new(&areas, &rho, &emission);
+    if mc {
+        let exposed: Vec<f64> = areas.iter().zip(&mesh.area).map(|(a, f)| a / f).collect();
+        let (solution, indirect, stats) =
+            solve_monte_carlo(&mesh, &occ, &exposed, system, opts, progress)?;
+        timings.solve = solution.1;
+        return Ok(Solved {
+            shadow_rays: stats.rays,
+            monte_carlo: Some(stats),
+            mesh,
+            solution: solution.0,
+            timings,
+            stored_matrix: false,
+            method: "none".into(),
+            auto: opts.auto_solver,
+            indirect: opts.indirect.then_some(indirect),
+            areas,
+        });
+    }
+    let method = form_factor::method_by_name(&opts.method, &mesh, &occ, &opts.settings)?;
     let store = opts
         .store_matrix
         .unwrap_or(!(opts.solver == SolverKind::Southwell && opts.method == "hemicube"));
@@ -262,10 +351,90 @@ pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> R
         solution,
         timings,
         shadow_rays,
+        monte_carlo: None,
+        method: opts.method.clone(),
+        auto: opts.auto_solver,
         stored_matrix: store,
         indirect,
         areas,
     })
+}
+
+/// The Monte Carlo branch of [`solve_mesh`]: rays through the surface BVH, batches until the
+/// budget is spent. Returns the solution and its solve time, the indirect irradiance, stats.
+fn solve_monte_carlo(
+    mesh: &Mesh,
+    occ: &Occluders,
+    exposed: &[f64],
+    system: System,
+    opts: &SolveOptions,
+    progress: &dyn Progress,
+) -> Result<((Solution, f64), Vec<DVec3>, McStats)> {
+    let t = Instant::now();
+    let p = &opts.monte_carlo;
+    let rays = RayTransport::new(mesh, &occ.vis, Some(exposed), p.sampler).ok_or_else(|| {
+        Error::InvalidArgument(format!(
+            "{}: the mesh has surfaces without an element grid",
+            opts.solver
+        ))
+    })?;
+    let emitters = Emitters::new(mesh);
+    let mut solver: Box<dyn McRun + '_> = match opts.solver {
+        SolverKind::McShooting => Box::new(McShooting::shooting(system, &rays, p)?),
+        _ => Box::new(McGathering::gathering(system, &rays, &emitters, p)?),
+    };
+    let mut history = Vec::new();
+    let max = match p.rays {
+        Some(_) => p.batches as u64,
+        None => p.max_batches as u64,
+    };
+    progress.start(&format!("solve ({})", opts.solver), max);
+    while !solver.finished() {
+        solver.step()?;
+        history.push(solver.residual());
+        progress.inc(1);
+    }
+    progress.finish();
+    let secs = t.elapsed().as_secs_f64();
+    let stats = McStats {
+        estimated_relative_error: solver.residual(),
+        rays: solver.rays(),
+        rays_per_second: if secs > 0.0 {
+            solver.rays() as f64 / secs
+        } else {
+            0.0
+        },
+        batches: solver.iterations(),
+        sampler: p.sampler.name(),
+    };
+    let solution = Solution {
+        b: solver.radiosity().to_vec(),
+        iterations: solver.iterations(),
+        residual: solver.residual(),
+        history,
+        solver: opts.solver.to_string(),
+        converged: solver.converged(),
+    };
+    Ok(((solution, secs), solver.indirect_irradiance(), stats))
+}
+
+/// A Monte Carlo solver seen through one interface.
+trait McRun: Solver {
+    fn finished(&self) -> bool;
+    fn rays(&self) -> u64;
+    fn indirect_irradiance(&self) -> Vec<DVec3>;
+}
+
+impl<E: solve::monte_carlo::Estimator> McRun for solve::monte_carlo::McSolver<'_, E> {
+    fn finished(&self) -> bool {
+        solve::monte_carlo::McSolver::finished(self)
+    }
+    fn rays(&self) -> u64 {
+        solve::monte_carlo::McSolver::rays(self)
+    }
+    fn indirect_irradiance(&self) -> Vec<DVec3> {
+        solve::monte_carlo::McSolver::indirect_irradiance(self)
+    }
 }
 
 /// Every element's indirect irradiance: the irradiance the solution `b` carries,

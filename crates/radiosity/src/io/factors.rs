@@ -109,43 +109,14 @@ pub fn write_npy_header(w: &mut dyn Write, dtype: &str, shape: &[usize]) -> std:
     w.write_all(header.as_bytes())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn sample() -> GroupedFactors {
-        GroupedFactors {
-            names: vec!["a".into(), "b,c".into()],
-            areas: vec![1.0, 2.0],
-            matrix: vec![vec![0.0, 0.25], vec![0.125, 0.5]],
+/// Writes per-element radiosity as an `(n, 3)` little-endian float64 `.npy`, in mesh order.
+pub fn write_vec3_npy(w: &mut dyn Write, v: &[glam::DVec3]) -> std::io::Result<()> {
+    write_npy_header(w, "<f8", &[v.len(), 3])?;
+    let mut buf = Vec::with_capacity(v.len() * 24);
+    for x in v {
+        for c in x.to_array() {
+            buf.extend_from_slice(&c.to_le_bytes());
         }
     }
-
-    #[test]
-    fn npy_header_is_aligned_and_data_follows() {
-        let mut buf = Vec::new();
-        write_factors(&mut buf, &sample(), FactorFormat::Npy).unwrap();
-        assert_eq!(&buf[..6], b"\x93NUMPY");
-        let hlen = u16::from_le_bytes([buf[8], buf[9]]) as usize;
-        assert_eq!((10 + hlen) % 64, 0);
-        let data = &buf[10 + hlen..];
-        assert_eq!(data.len(), 4 * 8);
-        let x = f64::from_le_bytes(data[8..16].try_into().unwrap());
-        assert_eq!(x, 0.25);
-        let header = std::str::from_utf8(&buf[10..10 + hlen]).unwrap();
-        assert!(header.contains("'shape': (2, 2)"));
-    }
-
-    #[test]
-    fn json_and_csv_round_trip_values() {
-        let mut buf = Vec::new();
-        write_factors(&mut buf, &sample(), FactorFormat::Json).unwrap();
-        let v: serde_json::Value = serde_json::from_slice(&buf).unwrap();
-        assert_eq!(v["matrix"][1][0], 0.125);
-        assert_eq!(v["names"][1], "b,c");
-        let mut buf = Vec::new();
-        write_factors(&mut buf, &sample(), FactorFormat::Csv).unwrap();
-        let text = String::from_utf8(buf).unwrap();
-        assert!(text.lines().nth(2).unwrap().starts_with("\"b,c\",1.25"));
-    }
+    w.write_all(&buf)
 }

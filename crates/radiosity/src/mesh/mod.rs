@@ -17,6 +17,9 @@ use crate::scene::{Material, Object, Scene};
 use glam::DVec3;
 use std::ops::Range;
 
+pub mod locate;
+pub use locate::Locator;
+
 /// Marks the unused fourth vertex of a triangular element.
 pub const NO_VERTEX: u32 = u32::MAX;
 

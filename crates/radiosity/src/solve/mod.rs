@@ -14,6 +14,11 @@
 //! | `jacobi`       | synchronous gathering ([`jacobi`])       | one `apply` (parallel)   |
 //! | `gauss-seidel` | gathering with new values ([`gauss_seidel`]) | `n` rows, sequential updates |
 //! | `southwell`    | progressive shooting ([`southwell`])     | a batch of columns       |
+//! | `mc-shooting`  | Monte Carlo shooting ([`mc_shooting`])   | a batch of rays          |
+//! | `mc-gathering` | Monte Carlo gathering ([`mc_gathering`]) | a batch of rays          |
+//!
+//! The Monte Carlo solvers take the mesh's rays ([`crate::transport::stochastic`]), not a
+//! [`Transport`]; their residual is an estimated relative RMS error ([`monte_carlo`]).
 //!
 //! # Residual and stopping
 //!
@@ -44,6 +49,9 @@
 pub mod direct;
 pub mod gauss_seidel;
 pub mod jacobi;
+pub mod mc_gathering;
+pub mod mc_shooting;
+pub mod monte_carlo;
 pub mod southwell;
 
 use std::borrow::Cow;
@@ -68,9 +76,9 @@ pub enum SolverKind {
     /// Southwell progressive refinement (shooting).
     Southwell,
     /// Monte Carlo shooting (stochastic relaxation, power formulation): no form factors,
-    /// rays cast from the scene's geometry (`solve/mc_shooting.rs`).
+    /// rays cast from the scene's geometry ([`mc_shooting`]).
     McShooting,
-    /// Monte Carlo gathering (stochastic Jacobi): no form factors (`solve/mc_gathering.rs`).
+    /// Monte Carlo gathering (stochastic Jacobi): no form factors ([`mc_gathering`]).
     McGathering,
 }
 

@@ -15,6 +15,8 @@
 //!   never storing them: memory `O(n)` per thread, but every `apply` recomputes all `n` rows
 //!   (in parallel), so it pays the form-factor cost once per sweep.
 //! - [`synthetic`]: analytic and random reciprocal form-factor methods for tests and benchmarks.
+//! - [`stochastic`]: `F b` estimated by rays, by shooting, gathering or sampling the emitters,
+//!   for the Monte Carlo solvers (no rows, columns or matrix: a different interface).
 //!
 //! Later operators (hierarchical, Monte Carlo) implement the same trait; the solvers take
 //! `&dyn Transport`.
@@ -25,6 +27,7 @@
 //! (the solvers check the system against `len` before calling); indices must be below `len`.
 //! Breaking it is a programming error and panics like slice indexing does.
 
+pub mod stochastic;
 pub mod synthetic;
 
 use std::borrow::Cow;

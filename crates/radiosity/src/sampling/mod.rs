@@ -6,6 +6,9 @@
 
 use glam::DVec3;
 
+pub mod sobol;
+pub use sobol::{Sampler, Sequence};
+
 /// SplitMix64 finaliser: a high-quality 64-bit mix.
 #[inline]
 pub fn mix64(mut z: u64) -> u64 {

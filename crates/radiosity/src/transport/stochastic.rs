@@ -1,0 +1,420 @@
+//! The transport operator sampled by rays: estimates of `F b` that never form a form factor.
+//!
+//! The seed's "sampling approaches": power is distributed "by generating a set of rays from the
+//! radiating element ... spreading the power to be distributed equally between each element a
+//! ray hits" ([`RayTransport::shoot`]); gathered intensity is "the average of the radiosities
+//! discovered by each ray" ([`RayTransport::gather`]). Both rest on the same fact: a
+//! cosine-distributed ray leaving element `i` from a uniform point lands on element `j` with
+//! probability exactly `F_ij` (Neumann et al. 1995; Bekaert 1999, ch. 4; Dutre, Bekaert & Bala,
+//! *Advanced Global Illumination*, ch. 6). A third estimator,
+//! [`RayTransport::direct_irradiance`], gathers the light of the emitters by sampling points on
+//! them (next-event estimation, with the exact point-to-polygon factor as a control variate),
+//! where cosine rays would rarely find a small lamp.
+//!
+//! Rays:
+//! - Origins uniform in `(u, v)` over the element ([`sampling::point_on_polygon`]: uniform in
+//!   area for triangles and parallelograms; the bilinear quads of a mesh are parallelograms up
+//!   to the curvature of their surface's grid). Directions cosine-distributed by Malley's method:
+//!   a point of the unit disc (Shirley & Chiu's concentric map, which keeps stratification)
+//!   lifted onto the hemisphere.
+//! - Cast against a BVH over the *unmeshed* surfaces (ids = surfaces); the element hit is found
+//!   from the surface's grid ([`Locator`]), so the BVH is as small as the scene's input, however
+//!   fine the mesh. The sender's own surface is ignored (planar: it cannot be hit). A ray that
+//!   hits the back of a face, or nothing, is absorbed (faces are one-sided; open scenes lose it).
+//! - Points from a [`Sampler`] sequence keyed by `(key, element)`: every estimate is a pure
+//!   function of its key, whatever the thread count. Shooting adds what arrives in a fixed order
+//!   (rays traced in parallel into a buffer, then summed block by block in ray order), so sums
+//!   are bit-identical for any number of threads.
+//!
+//! Exposure (contact lines, [`crate::exposure`]): element `i` has exposed fraction `x_i`; rays
+//! start anywhere on it and those from the hidden part end on the back of the covering solid.
+//! Shooting scales what each ray carries by `1 / x_i`, gathering divides its mean by `x_i`, so
+//! both estimate the transport of the exposed part (unbiased when `x_i` is exact).
+//!
+//! Cost: one closest-hit query and one grid lookup per ray, memory O(n) plus 4 bytes a ray of a
+//! block ([`SHOOT_BLOCK`]).
+
+use crate::form_factor::analytic;
+use crate::geometry;
+use crate::ids::{ElementId, SurfaceId};
+use crate::mesh::{Locator, Mesh};
+use crate::sampling::{self, mix64, Sampler};
+use crate::visibility::{Ray, Visibility};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::f64::consts::PI;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Rays shot per block: the hit buffer of a block is 4 bytes a ray.
+pub const SHOOT_BLOCK: usize = 1 << 22;
+
+/// Rays per parallel task.
+const TASK_RAYS: u32 = 2048;
+
+/// No element: a miss or a back-face hit.
+const NONE: u32 = u32::MAX;
+
+/// Cosine-distributed direction about `n` (frame `t, s`) from a point of the unit square.
+#[inline]
+pub fn cosine_direction(n: DVec3, t: DVec3, s: DVec3, u: f64, v: f64) -> DVec3 {
+    let (dx, dy) = concentric_disc(u, v);
+    let z = (1.0 - dx * dx - dy * dy).max(0.0).sqrt();
+    dx * t + dy * s + z * n
+}
+
+/// Shirley & Chiu (1997) concentric map of the unit square onto the unit disc.
+#[inline]
+fn concentric_disc(u: f64, v: f64) -> (f64, f64) {
+    let a = 2.0 * u - 1.0;
+    let b = 2.0 * v - 1.0;
+    if a == 0.0 && b == 0.0 {
+        return (0.0, 0.0);
+    }
+    let (r, phi) = if a * a > b * b {
+        (a, (PI / 4.0) * (b / a))
+    } else {
+        (b, PI / 2.0 - (PI / 4.0) * (a / b))
+    };
+    (r * phi.cos(), r * phi.sin())
+}
+
+/// The emitters of a mesh as triangles, chosen in proportion to their emitted power.
+#[derive(Clone, Debug, Default)]
+pub struct Emitters {
+    tris: Vec<EmitterTri>,
+    /// Cumulative power (scalar), ending at `total`.
+    cdf: Vec<f64>,
+    total: f64,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct EmitterTri {
+    v: [DVec3; 3],
+    normal: DVec3,
+    surface: SurfaceId,
+    /// Emitted radiosity `E`.
+    e: DVec3,
+    /// Its mean over the channels (the density of the triangle's weight per unit area).
+    e_mean: f64,
+    area: f64,
+}
+
+impl Emitters {
+    /// Every emitting surface of `mesh`, its quads split in two, weighted by area times the mean
+    /// of `E` over the channels.
+    pub fn new(mesh: &Mesh) -> Emitters {
+        let mut out = Emitters::default();
+        for (s, poly) in mesh.surface_polys.iter().enumerate() {
+            let m = &mesh.materials[mesh.surface_material[s].index()];
+            let e = m.emitted_radiosity();
+            if e.max_element() <= 0.0 {
+                continue;
+            }
+            let v = poly.vertices();
+            let normal = geometry::normal(v);
+            let fan: &[[usize; 3]] = if v.len() == 4 {
+                &[[0, 1, 2], [0, 2, 3]]
+            } else {
+                &[[0, 1, 2]]
+            };
+            for f in fan {
+                let tri = [v[f[0]], v[f[1]], v[f[2]]];
+                let e_mean = e.element_sum() / 3.0;
+                let area = geometry::area(&tri);
+                let w = area * e_mean;
+                if w > 0.0 {
+                    out.total += w;
+                    out.cdf.push(out.total);
+                    out.tris.push(EmitterTri {
+                        v: tri,
+                        normal,
+                        surface: SurfaceId(s as u32),
+                        e,
+                        e_mean,
+                        area,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether nothing emits.
+    pub fn is_empty(&self) -> bool {
+        self.tris.is_empty()
+    }
+}
+
+/// The shared part of the rays leaving one element.
+struct Origin {
+    v: [DVec3; 4],
+    len: usize,
+    n: DVec3,
+    t: DVec3,
+    s: DVec3,
+    surface: u32,
+}
+
+/// Estimators of the transport `F` by rays over one mesh ([`RayTransport::new`]).
+pub struct RayTransport<'a> {
+    mesh: &'a Mesh,
+    vis: &'a Visibility,
+    locator: Locator,
+    /// Per element: `1 / x_i` (exposed fraction), 1 when fully exposed.
+    inv_exposed: Vec<f64>,
+    surface_normal: Vec<DVec3>,
+    sampler: Sampler,
+    rays: AtomicU64,
+}
+
+impl<'a> RayTransport<'a> {
+    /// Over `mesh` with `vis` built over [`Mesh::surface_triangles`] (ids = surfaces) and the
+    /// elements' exposed fractions (`None`: all 1). `None` when a surface of the mesh has no
+    /// grid to locate hits in.
+    pub fn new(
+        mesh: &'a Mesh,
+        vis: &'a Visibility,
+        exposed: Option<&[f64]>,
+        sampler: Sampler,
+    ) -> Option<Self> {
+        let locator = Locator::new(mesh)?;
+        let inv_exposed = match exposed {
+            Some(x) => x
+                .iter()
+                .map(|&x| if x > 0.0 { 1.0 / x } else { 1.0 })
+                .collect(),
+            None => vec![1.0; mesh.len()],
+        };
+        let surface_normal = mesh
+            .surface_polys
+            .iter()
+            .map(|p| geometry::normal(p.vertices()))
+            .collect();
+        Some(RayTransport {
+            mesh,
+            vis,
+            locator,
+            inv_exposed,
+            surface_normal,
+            sampler,
+            rays: AtomicU64::new(0),
+        })
+    }
+
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.mesh.len()
+    }
+
+    /// Whether the mesh is empty.
+    pub fn is_empty(&self) -> bool {
+        self.mesh.is_empty()
+    }
+
+    /// Rays cast so far (all estimators).
+    pub fn rays_cast(&self) -> u64 {
+        self.rays.load(Ordering::Relaxed)
+    }
+
+    /// The sampler.
+    pub fn sampler(&self) -> Sampler {
+        self.sampler
+    }
+
+    /// What every ray leaving element `i` shares: its polygon, frame and surface.
+    #[inline]
+    fn origin(&self, i: usize) -> Origin {
+        let poly = self.mesh.polygon(ElementId(i as u32));
+        let n = self.mesh.normal[i];
+        let (t, s) = geometry::tangent_frame(n);
+        Origin {
+            v: poly.v,
+            len: poly.len,
+            n,
+            t,
+            s,
+            surface: self.mesh.surface[i].0,
+        }
+    }
+
+    /// The element a cosine ray from `o` lands on (front side), for the 4D point `p`.
+    #[inline]
+    fn trace(&self, o: &Origin, p: [f64; 4]) -> u32 {
+        let x = sampling::point_on_polygon(&o.v[..o.len], p[0], p[1]);
+        let d = cosine_direction(o.n, o.t, o.s, p[2], p[3]);
+        let ray = Ray {
+            origin: x.as_vec3(),
+            dir: d.as_vec3(),
+            tmax: f32::MAX,
+        };
+        match self.vis.closest_hit(&ray, o.surface) {
+            Some(h) => {
+                let hs = SurfaceId(h.id);
+                if self.surface_normal[hs.index()].dot(d) >= 0.0 {
+                    return NONE; // the back of a face: absorbed
+                }
+                let hit = ray.origin.as_dvec3() + ray.dir.as_dvec3() * h.t as f64;
+                self.locator.element(hs, hit).0
+            }
+            None => NONE,
+        }
+    }
+
+    /// Shooting: element `j` casts `counts[j]` rays, each carrying `carry[j]` (power, per
+    /// channel); returns the power that arrives at every element (before its reflectance).
+    /// Sequence of element `j`: `sampler.sequence(mix64(key ^ j))`, points `0..counts[j]`.
+    /// Bit-identical for any thread count.
+    pub fn shoot(&self, counts: &[u32], carry: &[DVec3], key: u64) -> Vec<DVec3> {
+        let n = self.len();
+        assert_eq!(counts.len(), n, "shoot: counts has the wrong length");
+        assert_eq!(carry.len(), n, "shoot: carry has the wrong length");
+        let mut received = vec![DVec3::ZERO; n];
+        // Tasks: runs of at most TASK_RAYS rays of one sender, in sender order.
+        let mut tasks: Vec<(u32, u32, u32)> = Vec::new(); // (sender, first point, rays)
+        for (j, &c) in counts.iter().enumerate() {
+            let mut k = 0;
+            while k < c {
+                let m = (c - k).min(TASK_RAYS);
+                tasks.push((j as u32, k, m));
+                k += m;
+            }
+        }
+        let mut hits = vec![NONE; SHOOT_BLOCK.min(counts.iter().map(|&c| c as usize).sum())];
+        let mut t0 = 0;
+        while t0 < tasks.len() {
+            // One block: tasks t0..t1, at most SHOOT_BLOCK rays.
+            let mut t1 = t0;
+            let mut total = 0usize;
+            let mut offsets = Vec::new();
+            while t1 < tasks.len() && total + tasks[t1].2 as usize <= SHOOT_BLOCK {
+                offsets.push(total);
+                total += tasks[t1].2 as usize;
+                t1 += 1;
+            }
+            let block = &tasks[t0..t1];
+            let buf = &mut hits[..total];
+            // Split the buffer into the tasks' slices.
+            let mut slices: Vec<&mut [u32]> = Vec::with_capacity(block.len());
+            let mut rest = buf;
+            for &(_, _, m) in block {
+                let (a, b) = rest.split_at_mut(m as usize);
+                slices.push(a);
+                rest = b;
+            }
+            slices
+                .into_par_iter()
+                .zip(block.par_iter())
+                .for_each(|(out, &(j, k0, _))| {
+                    let seq = self.sampler.sequence(mix64(key ^ j as u64));
+                    let origin = self.origin(j as usize);
+                    for (r, o) in out.iter_mut().enumerate() {
+                        *o = self.trace(&origin, seq.point(k0 + r as u32));
+                    }
+                });
+            for (&(j, _, m), &off) in block.iter().zip(&offsets) {
+                let c = carry[j as usize] * self.inv_exposed[j as usize];
+                for &h in &hits[off..off + m as usize] {
+                    if h != NONE {
+                        received[h as usize] += c;
+                    }
+                }
+            }
+            self.rays.fetch_add(total as u64, Ordering::Relaxed);
+            t0 = t1;
+        }
+        received
+    }
+
+    /// Gathering: every element casts `k` cosine rays and averages `value` over the elements
+    /// they land on (0 for absorbed rays), divided by its exposed fraction: an unbiased
+    /// estimate of `(F value)_i`. Sequence of element `i`: `sampler.sequence(mix64(key ^ i))`.
+    pub fn gather(&self, k: u32, value: &[DVec3], key: u64) -> Vec<DVec3> {
+        let n = self.len();
+        assert_eq!(value.len(), n, "gather: value has the wrong length");
+        if k == 0 {
+            return vec![DVec3::ZERO; n];
+        }
+        let out: Vec<DVec3> = (0..n)
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|i| {
+                let seq = self.sampler.sequence(mix64(key ^ i as u64));
+                let origin = self.origin(i);
+                let mut sum = DVec3::ZERO;
+                for r in 0..k {
+                    let h = self.trace(&origin, seq.point(r));
+                    if h != NONE {
+                        sum += value[h as usize];
+                    }
+                }
+                sum * (self.inv_exposed[i] / k as f64)
+            })
+            .collect();
+        self.rays.fetch_add(n as u64 * k as u64, Ordering::Relaxed);
+        out
+    }
+
+    /// Direct irradiance of every element, `H_i = (1 / a_i) int_{A_i} sum_l E_l F(x -> l) V dx`
+    /// over its exposed part, by `k` samples an element: a point `x` on the element, an emitter
+    /// triangle `l` chosen by power, its exact unoccluded point-to-polygon factor `F(x -> l)`
+    /// (Lambert's formula, [`analytic::point_to_polygon`]) and one shadow ray to a uniform
+    /// point `y` on it, which subtracts the kernel `cos_x cos_y / (pi r^2) area(l)` when
+    /// blocked. The factor is a control variate: a lamp in full view costs no noise at all,
+    /// however close (the plain area estimate is heavy-tailed next to a lamp's edge), and the
+    /// estimate stays unbiased under partial occlusion. Sequence of element `i`:
+    /// `sampler.sequence(mix64(key ^ i))`. Per-element means below 0 (rare, from the
+    /// occlusion term) are clamped at 0.
+    pub fn direct_irradiance(&self, emitters: &Emitters, k: u32, key: u64) -> Vec<DVec3> {
+        let n = self.len();
+        if emitters.is_empty() || k == 0 {
+            return vec![DVec3::ZERO; n];
+        }
+        let out: Vec<DVec3> = (0..n)
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|i| {
+                let seq = self.sampler.sequence(mix64(key ^ i as u64));
+                let poly = self.mesh.polygon(ElementId(i as u32));
+                let n_i = self.mesh.normal[i];
+                let surface = self.mesh.surface[i];
+                let mut sum = DVec3::ZERO;
+                for r in 0..k {
+                    let p = seq.point(r);
+                    let x = sampling::point_on_polygon(poly.vertices(), p[0], p[1]);
+                    // Dimension 2 picks the triangle and is reused, rescaled, for the point.
+                    let u = p[2] * emitters.total;
+                    let idx = emitters
+                        .cdf
+                        .partition_point(|&c| c <= u)
+                        .min(emitters.tris.len() - 1);
+                    let tri = &emitters.tris[idx];
+                    let f = analytic::point_to_polygon(x, n_i, &tri.v);
+                    if f <= 0.0 {
+                        continue;
+                    }
+                    let lo = if idx == 0 { 0.0 } else { emitters.cdf[idx - 1] };
+                    let u2 = ((u - lo) / (emitters.cdf[idx] - lo)).clamp(0.0, 1.0 - f64::EPSILON);
+                    let y = sampling::point_on_polygon(&tri.v, u2, p[3]);
+                    let d = y - x;
+                    let r2 = d.length_squared();
+                    let (cos_x, cos_y) = (n_i.dot(d), -tri.normal.dot(d));
+                    let mut v = f;
+                    if r2 > 0.0
+                        && cos_x > 0.0
+                        && cos_y > 0.0
+                        && self
+                            .vis
+                            .occluded(&Ray::segment(x, y), [surface.0, tri.surface.0])
+                    {
+                        v -= cos_x * cos_y / (r2 * r2) / PI * tri.area;
+                    }
+                    // The triangle was picked with probability area * mean(E) / total.
+                    sum += tri.e * (v * emitters.total / (tri.e_mean * tri.area));
+                }
+                (sum * (self.inv_exposed[i] / k as f64)).max(DVec3::ZERO)
+            })
+            .collect();
+        self.rays.fetch_add(n as u64 * k as u64, Ordering::Relaxed);
+        out
+    }
+}
