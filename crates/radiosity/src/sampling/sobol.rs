@@ -211,9 +211,13 @@ impl Sequence {
             }
             Sampler::Sobol => {
                 let i = owen_scramble(index, self.seeds[0]);
-                std::array::from_fn(|d| {
-                    owen_scramble(sobol(i, d), self.seeds[d + 1]) as f64 * INV_2_32
-                })
+                let s = &self.seeds;
+                [
+                    owen_scramble(sobol(i, 0), s[1]) as f64 * INV_2_32,
+                    owen_scramble(sobol(i, 1), s[2]) as f64 * INV_2_32,
+                    owen_scramble(sobol(i, 2), s[3]) as f64 * INV_2_32,
+                    owen_scramble(sobol(i, 3), s[4]) as f64 * INV_2_32,
+                ]
             }
         }
     }

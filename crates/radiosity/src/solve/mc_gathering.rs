@@ -15,7 +15,12 @@
 //! 2. `dr = rho h`, `r = dr`; then increments: `g = gather(dr)` (every element casts cosine rays
 //!    and averages `dr` where they land: an unbiased estimate of `F dr`), `dr = rho g`, `r += dr`,
 //!    until `dr` carries less than `1e-5` of `r`'s power (the Neumann series' tail: a bias
-//!    below that fraction). Rays per element fall with `dr`'s power, never below 1.
+//!    below that fraction). Rays per element fall with `dr`'s power, never below 1; once `dr`
+//!    carries less than [`SHOOT_TAIL`] of the first increment, the rest of the series is shot
+//!    instead ([`super::mc_shooting`]: rays in proportion to the power left, where gathering
+//!    would cost `n` rays a step however little is left). Tried and dropped: fractions of a ray
+//!    per element in the tail (`floor(k + u)` rays weighted `1 / k`): the rare heavy samples
+//!    spread through the later steps, 20x the rays for the same error at 10,000 elements.
 //!
 //! Every element gets `k` rays of its own in each step, so small and dark elements are as well
 //! resolved as large bright ones (their error does not depend on how much light they get).
@@ -27,7 +32,8 @@
 
 use glam::DVec3;
 
-use super::monte_carlo::{Estimator, McSolver, MonteCarloParams};
+use super::mc_shooting::shoot_until_done;
+use super::monte_carlo::{scalar, Estimator, McSolver, MonteCarloParams};
 use super::{power_norm, System};
 use crate::error::Result;
 use crate::sampling::mix64;
@@ -36,11 +42,20 @@ use crate::transport::stochastic::{Emitters, RayTransport};
 /// The increments stop when they carry less than this fraction of the reflected power.
 pub const TAIL: f64 = 1e-5;
 
+/// Below this fraction of the first increment's power, the rest of the series is shot
+/// ([`super::mc_shooting`]) instead of gathered: gathering costs at least a ray an element a
+/// step, shooting rays in proportion to the power left.
+pub const SHOOT_TAIL: f64 = 1e-3;
+
+/// Rays (per element, in expectation) the shot tail casts in its first step.
+const TAIL_RAYS_PER_ELEMENT: f64 = 1.0;
+
 /// Steps of one batch at most.
 const MAX_STEPS: usize = 200;
 
-/// Rays an element needs for a relative error of 1 (the budget's first guess).
-const RAYS_PER_ELEMENT_GUESS: f64 = 2.0;
+/// Rays an element needs for a relative error of 1 (the budget's first guess; measured on the
+/// Cornell box at 10,000 elements: 2% with 16 M rays).
+const RAYS_PER_ELEMENT_GUESS: f64 = 0.6;
 
 /// Monte Carlo gathering: one batch a [`super::Solver::step`].
 pub type McGathering<'a> = McSolver<'a, Gathering<'a>>;
@@ -97,7 +112,21 @@ impl Estimator for Gathering<'_> {
             if now <= TAIL * power_norm(sys.area, &r) || first == 0.0 {
                 break;
             }
-            let k = ((k0 as f64 * now / first).round() as u32).max(1);
+            if now <= SHOOT_TAIL * first {
+                // The rest of the series by shooting: rays in proportion to the power left.
+                let unshot: Vec<DVec3> = (0..n).map(|i| sys.area[i] * dr[i]).collect();
+                let left = scalar(unshot.iter().copied().sum());
+                let q = left / (TAIL_RAYS_PER_ELEMENT * n as f64);
+                let key = mix64(batch_key ^ 0x7461_696c);
+                let shot = shoot_until_done(self.rays, sys, unshot, q, key);
+                for i in 0..n {
+                    let h = shot.received[i] / sys.area[i];
+                    r[i] += sys.rho[i] * h;
+                    indirect[i] += h;
+                }
+                break;
+            }
+            let k = (k0 as f64 * now / first).round().max(1.0);
             let key = mix64(batch_key ^ (step as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
             let g = self.rays.gather(k, &dr, key);
             for i in 0..n {

@@ -40,7 +40,8 @@ use crate::transport::stochastic::RayTransport;
 /// Steps of one batch at most (a batch ends long before: power falls by `rho` a step).
 const MAX_STEPS: usize = 100_000;
 
-/// Rays an element needs for a relative error of 1 (the budget's first guess).
+/// Rays an element needs for a relative error of 1 (the budget's first guess; measured on the
+/// Cornell box at 10,000 elements: 2% with 38 M rays).
 const RAYS_PER_ELEMENT_GUESS: f64 = 1.5;
 
 /// Monte Carlo shooting: one batch a [`super::Solver::step`].
@@ -102,58 +103,86 @@ impl Estimator for Shooting<'_> {
         let sys = self.system;
         let n = sys.len();
         let q = self.emitted * self.rays_per_power / target as f64;
-        let mut unshot: Vec<DVec3> = (0..n).map(|i| sys.area[i] * sys.emission[i]).collect();
-        let mut received_total = vec![DVec3::ZERO; n];
-        let mut direct = vec![DVec3::ZERO; n];
-        let mut counts = vec![0u32; n];
-        let mut carry = vec![DVec3::ZERO; n];
+        let unshot: Vec<DVec3> = (0..n).map(|i| sys.area[i] * sys.emission[i]).collect();
         let batch_key = mix64(self.seed ^ mix64(index as u64 + 1));
-        let mut cast = 0u64;
-        for step in 0..MAX_STEPS {
-            let step_key = mix64(batch_key ^ (step as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
-            // Systematic sampling of ray counts.
-            let offset = Rng::new(step_key).next_f64();
-            let mut acc = 0.0f64;
-            let mut any = 0u64;
-            for j in 0..n {
-                let s = scalar(unshot[j]);
-                if s <= 0.0 {
-                    counts[j] = 0;
-                    continue;
-                }
-                let before = (acc + offset).floor();
-                acc += s / q;
-                let c = ((acc + offset).floor() - before).min(u32::MAX as f64) as u32;
-                counts[j] = c;
-                if c > 0 {
-                    carry[j] = unshot[j] * (q / s);
-                    any += c as u64;
-                }
-            }
-            if any == 0 {
-                break;
-            }
-            let received = self.rays.shoot(&counts, &carry, step_key);
-            cast += any;
-            for i in 0..n {
-                let r = received[i];
-                unshot[i] = sys.rho[i] * r;
-                received_total[i] += r;
-                if step == 0 {
-                    direct[i] = r;
-                }
-            }
-        }
+        let shot = shoot_until_done(self.rays, sys, unshot, q, batch_key);
         let b: Vec<DVec3> = (0..n)
-            .map(|i| sys.emission[i] + sys.rho[i] * received_total[i] / sys.area[i])
+            .map(|i| sys.emission[i] + sys.rho[i] * shot.received[i] / sys.area[i])
             .collect();
         let indirect: Vec<DVec3> = (0..n)
-            .map(|i| ((received_total[i] - direct[i]) / sys.area[i]).max(DVec3::ZERO))
+            .map(|i| ((shot.received[i] - shot.first[i]) / sys.area[i]).max(DVec3::ZERO))
             .collect();
         // Correct the quantum for the next batch from what this one cast.
-        if cast > 0 {
-            self.rays_per_power = cast as f64 * q / self.emitted;
+        if shot.rays > 0 {
+            self.rays_per_power = shot.rays as f64 * q / self.emitted;
         }
-        (b, indirect, cast)
+        (b, indirect, shot.rays)
+    }
+}
+
+/// What [`shoot_until_done`] returns.
+pub(crate) struct Shot {
+    /// Power received by every element over all steps (before its reflectance).
+    pub received: Vec<DVec3>,
+    /// Power received in the first step.
+    pub first: Vec<DVec3>,
+    /// Rays cast.
+    pub rays: u64,
+}
+
+/// Steps 2-4 of the module docs: shoots `unshot` power (per element) with quantum `q`,
+/// reflecting what arrives, until a step casts no ray.
+pub(crate) fn shoot_until_done(
+    rays: &RayTransport,
+    sys: System,
+    mut unshot: Vec<DVec3>,
+    q: f64,
+    key: u64,
+) -> Shot {
+    let n = sys.len();
+    let mut received_total = vec![DVec3::ZERO; n];
+    let mut first = vec![DVec3::ZERO; n];
+    let mut counts = vec![0u32; n];
+    let mut carry = vec![DVec3::ZERO; n];
+    let mut cast = 0u64;
+    for step in 0..MAX_STEPS {
+        let step_key = mix64(key ^ (step as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        // Systematic sampling of ray counts.
+        let offset = Rng::new(step_key).next_f64();
+        let mut acc = 0.0f64;
+        let mut any = 0u64;
+        for j in 0..n {
+            let s = scalar(unshot[j]);
+            if s <= 0.0 {
+                counts[j] = 0;
+                continue;
+            }
+            let before = (acc + offset).floor();
+            acc += s / q;
+            let c = ((acc + offset).floor() - before).min(u32::MAX as f64) as u32;
+            counts[j] = c;
+            if c > 0 {
+                carry[j] = unshot[j] * (q / s);
+                any += c as u64;
+            }
+        }
+        if any == 0 {
+            break;
+        }
+        let received = rays.shoot(&counts, &carry, step_key);
+        cast += any;
+        for i in 0..n {
+            let r = received[i];
+            unshot[i] = sys.rho[i] * r;
+            received_total[i] += r;
+            if step == 0 {
+                first[i] = r;
+            }
+        }
+    }
+    Shot {
+        received: received_total,
+        first,
+        rays: cast,
     }
 }

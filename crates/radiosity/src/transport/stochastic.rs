@@ -38,7 +38,7 @@ use crate::form_factor::analytic;
 use crate::geometry;
 use crate::ids::{ElementId, SurfaceId};
 use crate::mesh::{Locator, Mesh};
-use crate::sampling::{self, mix64, Sampler};
+use crate::sampling::{self, mix64, Rng, Sampler};
 use crate::visibility::{Ray, Visibility};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -325,32 +325,45 @@ impl<'a> RayTransport<'a> {
         received
     }
 
-    /// Gathering: every element casts `k` cosine rays and averages `value` over the elements
-    /// they land on (0 for absorbed rays), divided by its exposed fraction: an unbiased
-    /// estimate of `(F value)_i`. Sequence of element `i`: `sampler.sequence(mix64(key ^ i))`.
-    pub fn gather(&self, k: u32, value: &[DVec3], key: u64) -> Vec<DVec3> {
+    /// Gathering: every element casts `k` cosine rays in expectation (`floor(k + u)` for a
+    /// uniform `u` of its own, so a fraction of a ray a element is possible) and averages
+    /// `value` over the elements they land on (0 for absorbed rays), divided by its exposed
+    /// fraction: an unbiased estimate of `(F value)_i`. Sequence of element `i`:
+    /// `sampler.sequence(mix64(key ^ i))`.
+    pub fn gather(&self, k: f64, value: &[DVec3], key: u64) -> Vec<DVec3> {
         let n = self.len();
         assert_eq!(value.len(), n, "gather: value has the wrong length");
-        if k == 0 {
+        if k <= 0.0 {
             return vec![DVec3::ZERO; n];
         }
+        let cast = AtomicU64::new(0);
         let out: Vec<DVec3> = (0..n)
             .into_par_iter()
             .with_min_len(64)
             .map(|i| {
+                let ki = if k.fract() == 0.0 {
+                    k as u32
+                } else {
+                    let u = Rng::new(mix64(key ^ i as u64 ^ 0x5bd1_e995)).next_f64();
+                    (k + u).floor() as u32
+                };
+                if ki == 0 {
+                    return DVec3::ZERO;
+                }
                 let seq = self.sampler.sequence(mix64(key ^ i as u64));
                 let origin = self.origin(i);
                 let mut sum = DVec3::ZERO;
-                for r in 0..k {
+                for r in 0..ki {
                     let h = self.trace(&origin, seq.point(r));
                     if h != NONE {
                         sum += value[h as usize];
                     }
                 }
-                sum * (self.inv_exposed[i] / k as f64)
+                cast.fetch_add(ki as u64, Ordering::Relaxed);
+                sum * (self.inv_exposed[i] / k)
             })
             .collect();
-        self.rays.fetch_add(n as u64 * k as u64, Ordering::Relaxed);
+        self.rays.fetch_add(cast.into_inner(), Ordering::Relaxed);
         out
     }
 
