@@ -235,3 +235,124 @@ fn direct_light_per_pixel_or_from_the_mesh() {
     let o = radiosity(&["render", "--direct", "sky", "-o", "x.png"]);
     assert!(!o.status.success());
 }
+
+/// The Monte Carlo contract: `--solver mc-*`, `--rays`, `--sampler`, `--stats` with the error
+/// estimate and rays, `--elements-out` as an (n, 3) float64 .npy in mesh order, the same for
+/// every solver; the same scene and mesh flags give the same mesh.
+#[test]
+fn monte_carlo_solve_writes_stats_and_element_radiosity() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let mut arrays = Vec::new();
+    for solver in ["mc-shooting", "mc-gathering", "gauss-seidel"] {
+        let (out, st, npy) = (p("sol.json"), p("st.json"), p(&format!("{solver}.npy")));
+        let mut args = vec![
+            "solve",
+            "cornell",
+            "--elements",
+            "300",
+            "--solver",
+            solver,
+            "-q",
+            "-o",
+            &out,
+            "--stats",
+            &st,
+            "--elements-out",
+            &npy,
+        ];
+        if solver.starts_with("mc") {
+            args.extend(["--rays", "300000", "--sampler", "random", "--seed", "3"]);
+        }
+        let o = radiosity(&args);
+        assert!(
+            o.status.success(),
+            "{solver}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&st).unwrap()).unwrap();
+        if solver.starts_with("mc") {
+            let e = s["estimated_relative_error"].as_f64().unwrap();
+            assert!(e > 0.0 && e < 0.2, "{solver}: {e}");
+            assert!(s["rays"].as_u64().unwrap() >= 250_000, "{s}");
+            assert!(s["rays_per_second"].as_f64().unwrap() > 0.0);
+        }
+        let bytes = std::fs::read(&npy).unwrap();
+        let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap();
+        let n = s["elements"].as_u64().unwrap() as usize;
+        assert!(
+            header.contains("'<f8'") && header.contains(&format!("({n}, 3)")),
+            "{header}"
+        );
+        let data: Vec<f64> = bytes[10 + header_len..]
+            .chunks(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        assert_eq!(data.len(), 3 * n);
+        arrays.push(data);
+    }
+    // Same mesh, same answer up to the Monte Carlo error: mean radiosity within 3%.
+    let mean = |a: &[f64]| a.iter().filter(|x| **x < 5.0).sum::<f64>() / a.len() as f64;
+    for a in &arrays[..2] {
+        let (m, r) = (mean(a), mean(&arrays[2]));
+        assert!((m - r).abs() < 0.03 * r, "{m} vs {r}");
+    }
+}
+
+#[test]
+fn rays_is_the_monte_carlo_budget_only() {
+    let o = radiosity(&[
+        "solve",
+        "cornell",
+        "--solver",
+        "gauss-seidel",
+        "--rays",
+        "1000",
+        "-o",
+        "x.json",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--visibility-rays"), "{err}");
+    let o = radiosity(&[
+        "solve",
+        "cornell",
+        "--solver",
+        "mc-sampling",
+        "-o",
+        "x.json",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("mc-shooting, mc-gathering"),
+        "{err}"
+    );
+}
+
+/// `--solver auto` (the default): exact form factors on a small mesh, Monte Carlo on a large
+/// one, and the summary line says which.
+#[test]
+fn auto_solver_picks_by_mesh_size_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.json");
+    let out = out.to_str().unwrap();
+    for (n, want) in [("500", "gauss-seidel"), ("7000", "mc-gathering")] {
+        let o = radiosity(&[
+            "solve",
+            "cornell",
+            "--elements",
+            n,
+            "--quality",
+            "preview",
+            "-o",
+            out,
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(want) && err.contains("chosen by --solver auto"),
+            "{err}"
+        );
+    }
+}

@@ -167,9 +167,10 @@ impl Budget {
         if done < p.min_batches && error <= p.tolerance {
             return Some(self.first);
         }
-        // Rays still needed, spread over (at least) two more batches.
+        // Rays still needed, spread over (at least) two more batches; the estimate from a few
+        // batches is rough, so a batch grows at most 4x the rays so far.
         let need = rays as f64 * ((error / p.tolerance).powi(2) - 1.0);
-        let size = (need / 2.0).clamp(self.first as f64 / 2.0, 4.0 * self.first as f64);
+        let size = (need / 2.0).clamp(self.first as f64 / 2.0, 4.0 * rays as f64);
         Some(size.ceil() as u64)
     }
 
@@ -531,8 +532,10 @@ mod tests {
         assert_eq!(b.first(), 31_250);
         assert_eq!(b.next(1, 31_250, f64::INFINITY), Some(31_250));
         assert_eq!(b.next(4, 125_000, 0.01), None);
-        // Twice the error wanted: 3x the rays so far still needed, over two batches (capped).
-        assert_eq!(b.next(4, 125_000, 0.04), Some(125_000));
+        // Twice the error wanted: 3x the rays so far still needed, over two batches.
+        assert_eq!(b.next(4, 125_000, 0.04), Some(187_500));
+        // Far off: at most 4x the rays so far in one batch.
+        assert_eq!(b.next(4, 125_000, 0.4), Some(500_000));
         assert!(MonteCarloParams {
             min_batches: 1,
             ..p
