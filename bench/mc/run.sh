@@ -25,6 +25,7 @@ for part in $PARTS; do case $part in
 error)
   # Error against rays: Cornell box at 1,000 elements, reference = direct solver with exact
   # factors (8 x 8 visibility samples) on the same mesh.
+  # (Monte Carlo probes exposed areas with seed 0 whatever --seed: the same system as this.)
   $BIN solve cornell --elements 1000 --solver direct --form-factors exact --visibility-rays 8 \
     -q -o "$OUT/err_ref.json" --elements-out "$OUT/err_ref.npy"
   for solver in mc-shooting mc-gathering; do for sampler in random sobol; do

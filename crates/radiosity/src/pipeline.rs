@@ -271,7 +271,9 @@ pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> R
     let t = Instant::now();
     // Monte Carlo rays carry the blocked rays exposure relies on, as the area integrals do.
     let (areas, scale) = if opts.exposure && (mc || opts.method != "hemicube") {
-        let x = exposure::exposed_fractions(&mesh, &occ.vis, opts.settings.exact.seed);
+        // Monte Carlo runs of any seed solve one system: their probes use a fixed seed.
+        let seed = if mc { 0 } else { opts.settings.exact.seed };
+        let x = exposure::exposed_fractions(&mesh, &occ.vis, seed);
         let a = exposure::exposed_areas(&mesh.area, &x);
         let s: Vec<f64> = mesh
             .area
