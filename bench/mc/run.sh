@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Monte Carlo radiosity bars (issue 9), in one run, for BENCHMARKS.md.
 # Usage: bash bench/mc/run.sh [OUT_DIR] [PARTS]   (repository root; quiet machine; release build)
-#   PARTS: any of "error scale cornell10k cornell1m" (default: all)
+#   PARTS: any of "error scale cornell10k cornell1m cornell1m16x" (default: all)
 # Needs python3 with numpy and matplotlib: created here in bench/.venv-mc from PyPI.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 OUT=${1:-target/mc}
-PARTS=${2:-"error scale cornell10k cornell1m"}
+PARTS=${2:-"error scale cornell10k cornell1m cornell1m16x"}
 mkdir -p "$OUT"
 BIN=target/release/radiosity
 [ -x "$BIN" ] || cargo build --release -p radiosity-cli
@@ -65,6 +65,9 @@ cornell1m)
     -o "$OUT/c1m.png" --stats "$OUT/c1m_render.st.json" -q
   timed "$OUT/c1m" $BIN solve cornell --elements 1000000 --tolerance 0.05 \
     -o "$OUT/c1m.json" --elements-out "$OUT/c1m.npy" --stats "$OUT/c1m.st.json" -q
+  ;;
+cornell1m16x)
+  # The 16x-rays run of the same mesh (after cornell1m; long) and the comparison.
   R=$($PY -c "import json;print(json.load(open('$OUT/c1m.st.json'))['rays'])")
   $BIN solve cornell --elements 1000000 --solver mc-gathering --rays $((16 * R)) --seed 99 \
     -o "$OUT/c1m_16x.json" --elements-out "$OUT/c1m_16x.npy" --stats "$OUT/c1m_16x.st.json" -q

@@ -374,12 +374,12 @@ fn solve_monte_carlo(
 ) -> Result<((Solution, f64), Vec<DVec3>, McStats)> {
     let t = Instant::now();
     let p = &opts.monte_carlo;
-    let rays = RayTransport::new(mesh, &occ.vis, Some(exposed), p.sampler).ok_or_else(|| {
-        Error::InvalidArgument(format!(
-            "{}: the mesh has surfaces without an element grid",
-            opts.solver
-        ))
-    })?;
+    // Rays hit the surface BVH and find their element from the grid; a mesh without grids
+    // gets a BVH over its element triangles instead.
+    let rays = match RayTransport::new(mesh, &occ.vis, Some(exposed), p.sampler) {
+        Some(r) => r,
+        None => RayTransport::over_elements(mesh, &occ.vis, Some(exposed), p.sampler),
+    };
     let emitters = Emitters::new(mesh);
     let mut solver: Box<dyn McRun + '_> = match opts.solver {
         SolverKind::McShooting => Box::new(McShooting::shooting(system, &rays, p)?),

@@ -152,14 +152,29 @@ struct Origin {
     n: DVec3,
     t: DVec3,
     s: DVec3,
+    /// The id the closest-hit query ignores (surface, or element over element triangles).
     surface: u32,
+    /// Offset of the origin along the normal.
+    lift: f64,
+}
+
+/// What rays are cast against.
+enum Target<'a> {
+    /// A BVH over the unmeshed surfaces (ids = surfaces) and the grid lookup.
+    Surfaces {
+        vis: &'a Visibility,
+        locator: Locator,
+    },
+    /// A BVH over the element triangles (ids = elements): for meshes without grids.
+    Elements { vis: Visibility },
 }
 
 /// Estimators of the transport `F` by rays over one mesh ([`RayTransport::new`]).
 pub struct RayTransport<'a> {
     mesh: &'a Mesh,
+    /// Occlusion of the shadow rays (ids = surfaces).
     vis: &'a Visibility,
-    locator: Locator,
+    target: Target<'a>,
     /// Per element: `1 / x_i` (exposed fraction), 1 when fully exposed.
     inv_exposed: Vec<f64>,
     surface_normal: Vec<DVec3>,
@@ -178,6 +193,43 @@ impl<'a> RayTransport<'a> {
         sampler: Sampler,
     ) -> Option<Self> {
         let locator = Locator::new(mesh)?;
+        Some(Self::with_target(
+            mesh,
+            vis,
+            Target::Surfaces { vis, locator },
+            exposed,
+            sampler,
+        ))
+    }
+
+    /// Like [`RayTransport::new`], but closest hits are found in a BVH over the element
+    /// triangles, built here (for meshes without grids, and to compare the two ways). Rays
+    /// leave `1e-6` element sizes off their element's plane (a coplanar neighbour is never
+    /// hit at `t ~ 0`). Shadow rays still use `vis` (ids = surfaces).
+    pub fn over_elements(
+        mesh: &'a Mesh,
+        vis: &'a Visibility,
+        exposed: Option<&[f64]>,
+        sampler: Sampler,
+    ) -> Self {
+        let (tris, ids) = mesh.triangles();
+        let elements = Visibility::build(&tris, &ids);
+        Self::with_target(
+            mesh,
+            vis,
+            Target::Elements { vis: elements },
+            exposed,
+            sampler,
+        )
+    }
+
+    fn with_target(
+        mesh: &'a Mesh,
+        vis: &'a Visibility,
+        target: Target<'a>,
+        exposed: Option<&[f64]>,
+        sampler: Sampler,
+    ) -> Self {
         let inv_exposed = match exposed {
             Some(x) => x
                 .iter()
@@ -190,15 +242,20 @@ impl<'a> RayTransport<'a> {
             .iter()
             .map(|p| geometry::normal(p.vertices()))
             .collect();
-        Some(RayTransport {
+        RayTransport {
             mesh,
             vis,
-            locator,
+            target,
             inv_exposed,
             surface_normal,
             sampler,
             rays: AtomicU64::new(0),
-        })
+        }
+    }
+
+    /// Whether closest hits use the element BVH ([`RayTransport::over_elements`]).
+    pub fn over_element_triangles(&self) -> bool {
+        matches!(self.target, Target::Elements { .. })
     }
 
     /// Number of elements.
@@ -227,36 +284,47 @@ impl<'a> RayTransport<'a> {
         let poly = self.mesh.polygon(ElementId(i as u32));
         let n = self.mesh.normal[i];
         let (t, s) = geometry::tangent_frame(n);
+        let (surface, lift) = match self.target {
+            Target::Surfaces { .. } => (self.mesh.surface[i].0, 0.0),
+            Target::Elements { .. } => (i as u32, 1e-6 * self.mesh.area[i].sqrt()),
+        };
         Origin {
             v: poly.v,
             len: poly.len,
             n,
             t,
             s,
-            surface: self.mesh.surface[i].0,
+            surface,
+            lift,
         }
     }
 
     /// The element a cosine ray from `o` lands on (front side), for the 4D point `p`.
     #[inline]
     fn trace(&self, o: &Origin, p: [f64; 4]) -> u32 {
-        let x = sampling::point_on_polygon(&o.v[..o.len], p[0], p[1]);
+        let x = sampling::point_on_polygon(&o.v[..o.len], p[0], p[1]) + o.lift * o.n;
         let d = cosine_direction(o.n, o.t, o.s, p[2], p[3]);
         let ray = Ray {
             origin: x.as_vec3(),
             dir: d.as_vec3(),
             tmax: f32::MAX,
         };
-        match self.vis.closest_hit(&ray, o.surface) {
-            Some(h) => {
-                let hs = SurfaceId(h.id);
-                if self.surface_normal[hs.index()].dot(d) >= 0.0 {
-                    return NONE; // the back of a face: absorbed
+        match &self.target {
+            Target::Surfaces { vis, locator } => match vis.closest_hit(&ray, o.surface) {
+                Some(h) => {
+                    let hs = SurfaceId(h.id);
+                    if self.surface_normal[hs.index()].dot(d) >= 0.0 {
+                        return NONE; // the back of a face: absorbed
+                    }
+                    let hit = ray.origin.as_dvec3() + ray.dir.as_dvec3() * h.t as f64;
+                    locator.element(hs, hit).0
                 }
-                let hit = ray.origin.as_dvec3() + ray.dir.as_dvec3() * h.t as f64;
-                self.locator.element(hs, hit).0
-            }
-            None => NONE,
+                None => NONE,
+            },
+            Target::Elements { vis } => match vis.closest_hit(&ray, o.surface) {
+                Some(h) if self.mesh.normal[h.id as usize].dot(d) < 0.0 => h.id,
+                _ => NONE,
+            },
         }
     }
 
@@ -429,5 +497,58 @@ impl<'a> RayTransport<'a> {
             .collect();
         self.rays.fetch_add(n as u64 * k as u64, Ordering::Relaxed);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::MeshParams;
+    use crate::testing;
+
+    fn surface_vis(mesh: &Mesh) -> Visibility {
+        let (t, ids) = mesh.surface_triangles();
+        Visibility::build(&t, &ids)
+    }
+
+    /// In a closed box every cosine ray lands on a front face: gathering a constant gives the
+    /// constant (row sums 1), through either BVH.
+    #[test]
+    fn closed_box_rows_sum_to_one_either_way() {
+        let scene = testing::closed_box(DVec3::new(1.0, 2.0, 1.5), 0.5, 0.0);
+        let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(0.3)).unwrap();
+        let vis = surface_vis(&mesh);
+        let ones = vec![DVec3::ONE; mesh.len()];
+        let by_surface = RayTransport::new(&mesh, &vis, None, Sampler::Sobol).unwrap();
+        let by_element = RayTransport::over_elements(&mesh, &vis, None, Sampler::Sobol);
+        assert!(by_element.over_element_triangles());
+        for rt in [&by_surface, &by_element] {
+            let g = rt.gather(64.0, &ones, 1);
+            for (i, v) in g.iter().enumerate() {
+                assert_eq!(*v, DVec3::ONE, "element {i}");
+            }
+            assert_eq!(rt.rays_cast(), 64 * mesh.len() as u64);
+        }
+    }
+
+    /// On the Cornell box (occluders, an open front) the two ways find the same elements:
+    /// shooting from every element lands the same power per object to sampling noise.
+    #[test]
+    fn surface_and_element_bvh_agree_on_the_cornell_box() {
+        let mesh = Mesh::subdivide(&testing::cornell_box(), MeshParams::Elements(400)).unwrap();
+        let vis = surface_vis(&mesh);
+        let a = RayTransport::new(&mesh, &vis, None, Sampler::Sobol).unwrap();
+        let b = RayTransport::over_elements(&mesh, &vis, None, Sampler::Sobol);
+        let counts = vec![256u32; mesh.len()];
+        let carry = vec![DVec3::ONE; mesh.len()];
+        let (ra, rb) = (a.shoot(&counts, &carry, 3), b.shoot(&counts, &carry, 3));
+        let objects = mesh.elements_by_object();
+        let total: f64 = counts.iter().map(|&c| c as f64).sum();
+        for els in objects {
+            let sa: f64 = els.iter().map(|e| ra[e.index()].x).sum();
+            let sb: f64 = els.iter().map(|e| rb[e.index()].x).sum();
+            // Same points, same directions: only rays grazing an edge may differ.
+            assert!((sa - sb).abs() <= 1e-3 * total, "{sa} vs {sb}");
+        }
     }
 }
