@@ -2,10 +2,10 @@
 //! View3D's irregular room `test_3d_test.vs3` against View3D's own output, and View3D's 3 x 4 x 5
 //! box with two cubic obstructions against closed-form factors.
 //!
-//! The input files live in the shared folder (`shared/viewfactors/`, beside or above the
-//! checkout). Factor values depend on the exact analytic polygon-to-polygon kernel
-//! (`form_factor/analytic.rs`); tests marked `needs the real analytic kernel` are expected to
-//! fail with the centroid-to-centroid placeholder.
+//! The input files are committed in `tests/data/` (copied from the project's shared folder;
+//! provenance and licences in `tests/data/README.md`). Factor values depend on the exact
+//! analytic polygon-to-polygon kernel (`form_factor/analytic.rs`); tests marked `needs the real
+//! analytic kernel` are expected to fail with the centroid-to-centroid placeholder.
 
 use radiosity::form_factor::{self, MethodSettings, Occluders};
 use radiosity::mesh::{Mesh, MeshParams};
@@ -14,26 +14,11 @@ use radiosity::scene::{vs3, vtk};
 use radiosity::{ElementId, ObjectId};
 use std::path::{Path, PathBuf};
 
-/// A file of the shared folder: the first `shared/<rel>` found walking up from this crate.
-fn shared(rel: &str) -> PathBuf {
-    if let Ok(dir) = std::env::var("RADIOSITY_SHARED") {
-        let p = Path::new(&dir).join(rel);
-        if p.is_file() {
-            return p;
-        }
-    }
-    let mut dir = Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf();
-    loop {
-        let p = dir.join("shared").join(rel);
-        if p.is_file() {
-            return p;
-        }
-        assert!(
-            dir.pop(),
-            "shared/{rel} not found above {}",
-            env!("CARGO_MANIFEST_DIR")
-        );
-    }
+/// A file of the committed test data (`tests/data/`, provenance and licences in its README).
+fn data(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(rel)
 }
 
 /// Object-to-object factors from the rows of the elements of `from` only:
@@ -66,7 +51,7 @@ fn rows_of_object(method: &str, mesh: &Mesh, from: ObjectId) -> Vec<f64> {
 /// file, and the wall, in the plane y = 0, sees only the half-space in front of it, closed by
 /// the quarter-sphere sky and the ground).
 fn canyon_factors(method: &str) -> [f64; 4] {
-    let scene = vtk::load(&shared("viewfactors/pyviewfactor-canyon/built_envmt.vtk")).unwrap();
+    let scene = vtk::load(&data("pyviewfactor-canyon/built_envmt.vtk")).unwrap();
     // Sky facets (edges ~5 m) and building faces split to ~2.5 m, the 6 x 7.2 m wall to ~1 m
     // (mesh sizes are uniform, so the wall's elements set the ray density on its side).
     let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(2.5)).unwrap();
@@ -126,10 +111,8 @@ fn canyon_wall_factors_match_pyviewfactor() {
 /// `View3D 3.3 0 1 1 16` (program, version, output format 0 = text, encl = 1, emit = 1, 16
 /// surfaces), then the areas, one row per surface, and the emittances.
 fn view3d_expected() -> (Vec<f64>, Vec<Vec<f64>>, Vec<f64>) {
-    let text = std::fs::read_to_string(shared(
-        "viewfactors/view3d/test_3d_test-expected-output.txt",
-    ))
-    .unwrap();
+    let text = std::fs::read_to_string(data("viewfactors/view3d/test_3d_test-expected-output.txt"))
+        .unwrap();
     let rows: Vec<Vec<f64>> = text
         .lines()
         .skip(1)
@@ -232,7 +215,7 @@ fn interchange(f: &[Vec<f64>], e: &[f64], area: &[f64]) -> Vec<Vec<f64>> {
 }
 
 fn test_3d_factors(method: &str, params: MeshParams) -> (Vec<f64>, Vec<Vec<f64>>) {
-    let v = vs3::load(&shared("viewfactors/view3d/test_3d_test.vs3")).unwrap();
+    let v = vs3::load(&data("view3d/test_3d_test.vs3")).unwrap();
     assert!(v.control.enclosure && v.control.emittances);
     // View3D reports the 25 input surfaces as 16: the 9 surfaces with cmb > 0 (e.g. BOA-Z
     // into BOA, DAG-Z1..Z4 into DAG) are merged into their targets.
@@ -249,7 +232,7 @@ fn test_3d_factors(method: &str, params: MeshParams) -> (Vec<f64>, Vec<Vec<f64>>
 fn test_3d_surfaces_map_to_view3d_output() {
     // Runs now: the reader's 16 combined surfaces have View3D's areas, in View3D's order.
     let (areas, _, emit) = view3d_expected();
-    let v = vs3::load(&shared("viewfactors/view3d/test_3d_test.vs3")).unwrap();
+    let v = vs3::load(&data("view3d/test_3d_test.vs3")).unwrap();
     assert_eq!(v.scene.objects.len(), 25);
     assert_eq!(v.combine.len(), 9);
     let c = v.combined();
@@ -420,7 +403,7 @@ struct Box345 {
 }
 
 fn box345(method: &str) -> Box345 {
-    let v = vs3::load(&shared("viewfactors/view3d/examples_box345.vs3")).unwrap();
+    let v = vs3::load(&data("view3d/examples_box345.vs3")).unwrap();
     assert!(v.control.enclosure);
     assert!(
         v.obstructions.is_empty(),
@@ -521,7 +504,7 @@ fn box345_matches_closed_forms_and_closes() {
 fn canyon_by_ray_casting(rays: usize) -> [f64; 4] {
     use radiosity::sampling::Rng;
     use radiosity::visibility::{Ray, Visibility, NO_ID};
-    let scene = vtk::load(&shared("viewfactors/pyviewfactor-canyon/built_envmt.vtk")).unwrap();
+    let scene = vtk::load(&data("pyviewfactor-canyon/built_envmt.vtk")).unwrap();
     let mesh = Mesh::subdivide(&scene, MeshParams::Coarse).unwrap();
     let (tris, ids) = mesh.triangles();
     let obj: Vec<u32> = ids.iter().map(|e| mesh.object(ElementId(*e)).0).collect();

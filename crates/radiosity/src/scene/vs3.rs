@@ -862,18 +862,12 @@ mod tests {
         assert!((floor - 2.0).abs() < 1e-12);
     }
 
-    /// A file of `shared/viewfactors/view3d/` (the shared folder beside or above the checkout).
+    /// A file of `tests/data/view3d/` (copied from View3D; provenance in `tests/data/README.md`).
     fn shipped(name: &str) -> String {
-        let mut dir = Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf();
-        loop {
-            for cand in [dir.join("shared"), dir.join("../shared")] {
-                let p = cand.join("viewfactors/view3d").join(name);
-                if let Ok(text) = std::fs::read_to_string(&p) {
-                    return text;
-                }
-            }
-            assert!(dir.pop(), "shared/viewfactors/view3d/{name} not found");
-        }
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/view3d")
+            .join(name);
+        std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
     }
 
     #[test]

@@ -10,7 +10,7 @@
 //!   counted, since cell data number the cells verts, lines, polys, strips), or `CELLS` with
 //!   `CELL_TYPES` (UNSTRUCTURED_GRID). Two layouts: up to 4.x, `KEY n size` then `n` runs of
 //!   `count id id ...` (int32 in binary); from 5.0, `KEY n_offsets n_ids` then
-//!   `OFFSETS type` and `CONNECTIVITY type` arrays (in the shared canyon file both are
+//!   `OFFSETS type` and `CONNECTIVITY type` arrays (in the pyviewfactor canyon file both are
 //!   `vtktypeint64`). Cell types kept: triangle (5), triangle strip (6), polygon (7), pixel (8,
 //!   reordered to a quad), quad (9); others (points, lines, volumes) are dropped with one
 //!   warning. Polygons with more than four vertices are split by ear clipping.
@@ -883,18 +883,10 @@ mod tests {
     }
 
     #[test]
-    fn shared_canyon_file() {
-        let mut dir = Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf();
-        let path = loop {
-            let p = dir.join("shared/viewfactors/pyviewfactor-canyon/built_envmt.vtk");
-            if p.is_file() {
-                break p;
-            }
-            assert!(
-                dir.pop(),
-                "shared/viewfactors/pyviewfactor-canyon/built_envmt.vtk not found"
-            );
-        };
+    fn pyviewfactor_canyon_file() {
+        // tests/data/pyviewfactor-canyon/ (provenance and licence in tests/data/README.md).
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/pyviewfactor-canyon/built_envmt.vtk");
         let s = load(&path).unwrap();
         let names: Vec<&str> = s.objects.iter().map(|o| o.name.as_str()).collect();
         assert_eq!(names, ["sky", "building2", "building1", "wall"]);
