@@ -52,14 +52,22 @@ pub fn exposed_fractions(mesh: &Mesh, occluders: &Visibility, seed: u64) -> Vec<
     let normals: Vec<DVec3> = mesh
         .surface_polys
         .iter()
-        .map(|p| geometry::normal(p.vertices()))
+        .enumerate()
+        .map(|(s, p)| {
+            // A two-sided surface has no back: rays meeting it never count as enclosed.
+            if mesh.twin(crate::ids::SurfaceId(s as u32)).is_some() {
+                DVec3::ZERO
+            } else {
+                geometry::normal(p.vertices())
+            }
+        })
         .collect();
     (0..mesh.len())
         .into_par_iter()
         .map(|e| {
             let poly = mesh.polygon(crate::ids::ElementId::from(e));
             let n = mesh.normal[e];
-            let s = mesh.surface[e].0;
+            let s = mesh.occluder(crate::ids::ElementId::from(e));
             let (u, v) = geometry::tangent_frame(n);
             let mut rng = Rng::new(sampling::mix64(seed ^ (e as u64)));
             let mut pts = Vec::with_capacity(POINTS_PER_SIDE * POINTS_PER_SIDE);

@@ -113,6 +113,13 @@ pub struct SolveOptions {
 }
 
 impl SolveOptions {
+    /// Whether the form-factor matrix is stored ([`SolveOptions::store_matrix`], or by default
+    /// unless Southwell shoots with hemicube rows).
+    pub fn stores_matrix(&self) -> bool {
+        self.store_matrix
+            .unwrap_or(!(self.solver == SolverKind::Southwell && self.method == "hemicube"))
+    }
+
     /// The options of a quality preset.
     pub fn for_quality(q: Quality) -> Self {
         let mut settings = MethodSettings::default();
@@ -178,8 +185,23 @@ impl Solved {
     }
 }
 
-/// Meshes (with `opts.mesh`), computes form factors and solves.
+/// Meshes (with `opts.mesh`), computes form factors and solves. Size guard: a stored matrix
+/// larger than `opts.matrix_limit_bytes` (or a mesh larger than
+/// [`crate::mesh::MESH_LIMIT_BYTES`]) is refused at once, from the element count
+/// ([`crate::mesh::estimate`]), before anything is meshed.
 pub fn solve_scene(scene: &Scene, opts: &SolveOptions, progress: &dyn Progress) -> Result<Solved> {
+    let est = crate::mesh::estimate(scene, opts.mesh)?;
+    let matrix_bytes = form_factor::FormFactorMatrix::bytes_for(est.elements);
+    if opts.stores_matrix() && matrix_bytes > opts.matrix_limit_bytes {
+        return Err(Error::TooLarge {
+            what: format!("the form-factor matrix of {} elements", est.elements),
+            needed_mib: matrix_bytes as f64 / (1u64 << 20) as f64,
+            limit_mib: opts.matrix_limit_bytes as f64 / (1u64 << 20) as f64,
+            hint: "ask for fewer elements, or solve with --solver southwell --form-factors \
+                   hemicube (rows on demand, no stored matrix)"
+                .into(),
+        });
+    }
     let t = Instant::now();
     let mesh = Mesh::subdivide(scene, opts.mesh)?;
     let mesh_s = t.elapsed().as_secs_f64();
@@ -215,9 +237,7 @@ pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> R
     };
     timings.bvh += t.elapsed().as_secs_f64();
     let system = System::new(&areas, &rho, &emission);
-    let store = opts
-        .store_matrix
-        .unwrap_or(!(opts.solver == SolverKind::Southwell && opts.method == "hemicube"));
+    let store = opts.stores_matrix();
     let (solution, indirect) = if store {
         let t = Instant::now();
         let mut m = method.matrix(opts.matrix_limit_bytes, progress)?;

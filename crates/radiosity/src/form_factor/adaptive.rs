@@ -75,13 +75,14 @@ impl<'a> Adaptive<'a> {
         if a == b {
             return 0.0;
         }
-        let (sa, sb) = (self.mesh.surface[a.index()], self.mesh.surface[b.index()]);
+        // Occluder ids: the surface, or both sides of a two-sided one.
+        let (sa, sb) = (self.mesh.occluder(a), self.mesh.occluder(b));
         if sa == sb {
             return 0.0;
         }
         let p = self.mesh.polygon(a);
         let q = self.mesh.polygon(b);
-        let ignore = [sa.0, sb.0];
+        let ignore = [sa, sb];
         refine(
             self.occ,
             &p,

@@ -111,9 +111,10 @@ pub(crate) fn pair_g(
     if a == b {
         return 0.0;
     }
-    let (sa, sb) = (mesh.surface[a.index()], mesh.surface[b.index()]);
+    // Occluder ids: the surface, or both sides of a two-sided one.
+    let (sa, sb) = (mesh.occluder(a), mesh.occluder(b));
     if sa == sb {
-        return 0.0; // one planar surface
+        return 0.0; // one planar surface (or its two sides)
     }
     let p = mesh.polygon(a);
     let q = mesh.polygon(b);
@@ -121,7 +122,7 @@ pub(crate) fn pair_g(
     if g <= 0.0 || !params.occlusion {
         return g.max(0.0);
     }
-    let ignore = [sa.0, sb.0];
+    let ignore = [sa, sb];
     let maybe = match culler {
         Some(c) => c.may_be_occluded(
             occ,

@@ -67,7 +67,8 @@
 //! 1.8e-6, worst 2.7e-4; `hemicube_rows ... --compare`). A surface is drawn whole only when
 //! its elements are exactly those of its grid, vertex for vertex, and it is planar and
 //! convex; the elements of any other surface are drawn one by one as below. Back-facing
-//! surfaces need no lookup: their pixels are blocked.
+//! surfaces need no lookup: their pixels are blocked. The back of a two-sided surface is not
+//! drawn at all: its twin covers the same pixels facing the sender.
 //!
 //! # Elements one by one ([`Raster::Elements`])
 //!
@@ -688,6 +689,10 @@ pub struct Hemicube {
     raw_sum: f64,
     /// Elements whose plane is closer than this to a centroid are treated as coplanar.
     plane_eps: f64,
+    /// Per element: its surface is one side of a two-sided surface. Such an element is not
+    /// drawn when it faces away: its twin covers the same pixels facing the sender (drawing
+    /// both would make them fight for the pixels).
+    two_sided: Vec<bool>,
 }
 
 /// The five faces: top, +x, -x, +y, -y (x, y = the tangent axes of the hemicube).
@@ -856,7 +861,11 @@ impl Hemicube {
         let loose = (0..n as u32)
             .filter(|&e| !whole[elems[e as usize].id as usize])
             .collect();
+        let two_sided = (0..n)
+            .map(|e| mesh.twin(mesh.surface[e]).is_some())
+            .collect();
         Ok(Hemicube {
+            two_sided,
             params,
             n,
             area: mesh.area.clone(),
@@ -1057,6 +1066,10 @@ impl Hemicube {
             return;
         }
         let front = h < 0.0;
+        if !front && self.two_sided[rec.first as usize] {
+            ctx.stats.culled_behind += count;
+            return;
+        }
         let key = if front {
             SURF | slots.len() as u32
         } else {
@@ -1221,6 +1234,10 @@ impl Hemicube {
         if any & UP == 0 || h.abs() <= self.plane_eps {
             ctx.stats.culled_behind += 1;
             return;
+        }
+        if h >= 0.0 && self.two_sided[el.id as usize] {
+            ctx.stats.culled_behind += 1;
+            return; // the back of a two-sided surface: its twin is drawn instead
         }
         let key_id = if h < 0.0 { el.id } else { el.id | BACK };
         let nl = DVec3::new(

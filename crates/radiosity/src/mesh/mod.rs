@@ -9,6 +9,15 @@
 //!
 //! Elements of one surface share their vertices (for smooth shading); elements of different
 //! surfaces never do. The store is flat arrays (struct of arrays) so millions of elements fit.
+//!
+//! Size guard: before anything is allocated, [`estimate`] counts the elements the parameters
+//! give (exactly, from the grid counts) and their memory ([`BYTES_PER_ELEMENT`]); meshing
+//! refuses with [`Error::TooLarge`] at once when that exceeds [`MESH_LIMIT_BYTES`] (4 GiB,
+//! about 40 million elements; [`Mesh::subdivide_with_limit`] sets another limit).
+//!
+//! Two-sided surfaces ([`Scene::twins`]): both sides are meshed as surfaces of their own (the
+//! back's grid is the front's transposed, [`Mesh::twin_element`] pairs their elements); the
+//! occlusion triangles hold the geometry once, under [`Mesh::occluder`] ids.
 
 use crate::error::{Error, Result};
 use crate::geometry;
@@ -179,33 +188,89 @@ pub struct Mesh {
     pub materials: Vec<Material>,
     /// Objects (copied from the scene).
     pub objects: Vec<Object>,
+    /// Surface -> the other side of a two-sided surface ([`Scene::twins`]), or [`NO_TWIN`];
+    /// empty when no surface has a twin.
+    pub surface_twin: Vec<u32>,
+}
+
+/// Marks a surface without a twin in [`Mesh::surface_twin`].
+pub const NO_TWIN: u32 = u32::MAX;
+
+/// Memory of one element in the mesh arrays, bytes: 16 (vertex indices) + 8 (area) + 24
+/// (centroid) + 24 (normal) + 4 (surface) + about one 24-byte vertex.
+pub const BYTES_PER_ELEMENT: u64 = 100;
+
+/// Default limit of the mesh arrays' memory, bytes (4 GiB).
+pub const MESH_LIMIT_BYTES: u64 = 4 << 30;
+
+/// What meshing a scene with given parameters would make, computed without meshing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// Elements (exact: the grid counts of every surface).
+    pub elements: usize,
+    /// The longest element edge the parameters give (infinite for [`MeshParams::Coarse`]).
+    pub max_edge: f64,
+    /// Memory of the mesh arrays, bytes (`elements * BYTES_PER_ELEMENT`).
+    pub bytes: u64,
+}
+
+/// Counts the elements and memory `params` give on `scene` in O(surfaces) time, before
+/// anything is allocated (the size guard of [`Mesh::subdivide`], and of callers that also
+/// know what the solve will cost per element). Errors: no faces, a non-positive max edge or
+/// a zero element count.
+pub fn estimate(scene: &Scene, params: MeshParams) -> Result<Estimate> {
+    if scene.surfaces.is_empty() {
+        return Err(Error::parse(&scene.source, 0, "the scene has no faces"));
+    }
+    let max_edge = match params {
+        MeshParams::Coarse => f64::INFINITY,
+        MeshParams::MaxEdge(l) => {
+            if !(l > 0.0 && l.is_finite()) {
+                return Err(Error::InvalidArgument(format!(
+                    "max edge must be a positive length, got {l}"
+                )));
+            }
+            l
+        }
+        MeshParams::Elements(n) => {
+            if n == 0 {
+                return Err(Error::InvalidArgument(
+                    "element count must be at least 1".into(),
+                ));
+            }
+            edge_for_count(scene, n)
+        }
+    };
+    let elements = element_count(scene, max_edge);
+    Ok(Estimate {
+        elements,
+        max_edge,
+        bytes: (elements as u64).saturating_mul(BYTES_PER_ELEMENT),
+    })
 }
 
 impl Mesh {
-    /// Meshes a scene.
+    /// Meshes a scene; refuses at once (before allocating) when the mesh would need more than
+    /// [`MESH_LIMIT_BYTES`].
     pub fn subdivide(scene: &Scene, params: MeshParams) -> Result<Mesh> {
-        if scene.surfaces.is_empty() {
-            return Err(Error::parse(&scene.source, 0, "the scene has no faces"));
+        Self::subdivide_with_limit(scene, params, MESH_LIMIT_BYTES)
+    }
+
+    /// [`Mesh::subdivide`] with another memory limit for the mesh arrays, bytes.
+    pub fn subdivide_with_limit(scene: &Scene, params: MeshParams, limit: u64) -> Result<Mesh> {
+        let est = estimate(scene, params)?;
+        if est.bytes > limit || est.elements >= NO_VERTEX as usize {
+            return Err(Error::TooLarge {
+                what: format!("a mesh of {} elements", est.elements),
+                needed_mib: est.bytes as f64 / (1u64 << 20) as f64,
+                limit_mib: limit as f64 / (1u64 << 20) as f64,
+                hint: format!(
+                    "ask for fewer elements (--elements or a larger --max-edge than {:.3e})",
+                    est.max_edge
+                ),
+            });
         }
-        let max_edge = match params {
-            MeshParams::Coarse => f64::INFINITY,
-            MeshParams::MaxEdge(l) => {
-                if !(l > 0.0 && l.is_finite()) {
-                    return Err(Error::InvalidArgument(format!(
-                        "max edge must be a positive length, got {l}"
-                    )));
-                }
-                l
-            }
-            MeshParams::Elements(n) => {
-                if n == 0 {
-                    return Err(Error::InvalidArgument(
-                        "element count must be at least 1".into(),
-                    ));
-                }
-                edge_for_count(scene, n)
-            }
-        };
+        let max_edge = est.max_edge;
         let mut mesh = Mesh {
             materials: scene.materials.clone(),
             objects: scene.objects.clone(),
@@ -227,7 +292,98 @@ impl Mesh {
             mesh.surface_material.push(surf.material);
             mesh.surface_polys.push(Poly::from_slice(v));
         }
+        mesh.set_twins(&scene.twins)?;
         Ok(mesh)
+    }
+
+    /// Records two-sided pairs `(front, back)` in [`Mesh::surface_twin`]; the back's grid must
+    /// be the front's with its corners reversed (as [`Scene::add_back_sides`] makes them), so
+    /// that [`Mesh::twin_element`] can pair their elements.
+    pub fn set_twins(&mut self, twins: &[(SurfaceId, SurfaceId)]) -> Result<()> {
+        if twins.is_empty() {
+            return Ok(());
+        }
+        let n = self.surface_elements.len();
+        self.surface_twin = vec![NO_TWIN; n];
+        for &(a, b) in twins {
+            let ok = a != b
+                && a.index() < n
+                && b.index() < n
+                && self.surface_twin[a.index()] == NO_TWIN
+                && self.surface_twin[b.index()] == NO_TWIN
+                && self.surface_elements[a.index()].len() == self.surface_elements[b.index()].len();
+            if !ok {
+                return Err(Error::InvalidArgument(format!(
+                    "surfaces {} and {} cannot be the two sides of one surface",
+                    a.0, b.0
+                )));
+            }
+            self.surface_twin[a.index()] = b.0;
+            self.surface_twin[b.index()] = a.0;
+        }
+        Ok(())
+    }
+
+    /// The other side of a two-sided surface.
+    #[inline]
+    pub fn twin(&self, s: SurfaceId) -> Option<SurfaceId> {
+        match self.surface_twin.get(s.index()) {
+            Some(&t) if t != NO_TWIN => Some(SurfaceId(t)),
+            _ => None,
+        }
+    }
+
+    /// The id element `e` has in the occlusion structure ([`Mesh::surface_triangles`]): its
+    /// surface, or for a two-sided surface the smaller of the two sides' ids (the geometry is
+    /// there once). Rays leaving `e` ignore this id, so they never hit the element's own
+    /// surface nor its other side.
+    #[inline]
+    pub fn occluder(&self, e: ElementId) -> u32 {
+        self.surface_occluder(self.surface[e.index()])
+    }
+
+    /// The id surface `s` has in the occlusion structure (see [`Mesh::occluder`]).
+    #[inline]
+    pub fn surface_occluder(&self, s: SurfaceId) -> u32 {
+        match self.twin(s) {
+            Some(t) => s.0.min(t.0),
+            None => s.0,
+        }
+    }
+
+    /// The element on the other side of a two-sided surface covering the same polygon as `e`:
+    /// the back's grid is the front's transposed (corners reversed, the first kept).
+    pub fn twin_element(&self, e: ElementId) -> Option<ElementId> {
+        let s = self.surface[e.index()];
+        let t = self.twin(s)?;
+        let k = e.index() - self.surface_elements[s.index()].start as usize;
+        let start = self.surface_elements[t.index()].start as usize;
+        let k = match (
+            self.surface_grid.get(s.index())?,
+            self.surface_grid.get(t.index())?,
+        ) {
+            (&Grid::Quad { nu, nv, .. }, &Grid::Quad { nu: tu, nv: tv, .. })
+                if tu == nv && tv == nu =>
+            {
+                // Cell (i, j) of one is cell (j, i) of the other.
+                let (nu, nv) = (nu as usize, nv as usize);
+                let (i, j) = (k % nu, k / nu);
+                Grid::quad_cell(nv, j, i)
+            }
+            (&Grid::Tri { n, .. }, &Grid::Tri { n: tn, .. }) if tn == n => {
+                // Row b of cells holds 2 (n - b) - 1 of them; cell (a, b) is cell (b, a).
+                let n = n as usize;
+                let (mut b, mut first) = (0, 0);
+                while k >= first + 2 * (n - b) - 1 {
+                    first += 2 * (n - b) - 1;
+                    b += 1;
+                }
+                let r = k - first;
+                Grid::tri_cell(n, b, r / 2, r % 2 == 1)
+            }
+            _ => return None,
+        };
+        Some(ElementId::from(start + k))
     }
 
     /// Number of elements.
@@ -302,11 +458,18 @@ impl Mesh {
     }
 
     /// The triangles of the unmeshed surfaces with the surface each belongs to: the input of
-    /// an occlusion structure (far fewer triangles than the elements have).
+    /// an occlusion structure (far fewer triangles than the elements have). A two-sided
+    /// surface is there once, under the smaller id of its two sides ([`Mesh::occluder`]).
     pub fn surface_triangles(&self) -> (Vec<[DVec3; 3]>, Vec<u32>) {
         let mut tris = Vec::with_capacity(self.surface_polys.len() * 2);
         let mut ids = Vec::with_capacity(self.surface_polys.len() * 2);
         for (s, p) in self.surface_polys.iter().enumerate() {
+            if self
+                .twin(SurfaceId(s as u32))
+                .is_some_and(|t| t.index() < s)
+            {
+                continue;
+            }
             tris.push([p.v[0], p.v[1], p.v[2]]);
             ids.push(s as u32);
             if p.len == 4 {
@@ -410,13 +573,13 @@ pub fn element_count(scene: &Scene, max_edge: f64) -> usize {
         .map(|s| {
             if s.vertices.len() == 4 {
                 let (nu, nv) = quad_counts(&s.vertices, max_edge);
-                nu * nv
+                nu.saturating_mul(nv)
             } else {
                 let n = tri_count(&s.vertices, max_edge);
-                n * n
+                n.saturating_mul(n)
             }
         })
-        .sum()
+        .fold(0, usize::saturating_add)
 }
 
 /// The maximum edge length whose element count comes closest to `target`.
@@ -576,6 +739,69 @@ mod tests {
             assert_eq!(k, range.len());
         }
         assert!(tris > 0, "the Cornell red wall is two triangles");
+    }
+
+    #[test]
+    fn size_guard_counts_exactly_and_refuses_before_meshing() {
+        let scene = testing::cornell_box();
+        for params in [MeshParams::MaxEdge(50.0), MeshParams::Elements(3000)] {
+            let est = estimate(&scene, params).unwrap();
+            let mesh = Mesh::subdivide(&scene, params).unwrap();
+            assert_eq!(est.elements, mesh.len());
+            assert_eq!(est.bytes, mesh.len() as u64 * BYTES_PER_ELEMENT);
+        }
+        for params in [MeshParams::Elements(100_000_000), MeshParams::MaxEdge(1e-9)] {
+            match Mesh::subdivide(&scene, params) {
+                Err(Error::TooLarge { what, .. }) => assert!(what.contains("elements"), "{what}"),
+                other => panic!("{params:?}: expected TooLarge, got {other:?}"),
+            }
+        }
+        // A lower limit refuses a mesh the default allows.
+        let est = estimate(&scene, MeshParams::Elements(3000)).unwrap();
+        assert!(
+            Mesh::subdivide_with_limit(&scene, MeshParams::Elements(3000), est.bytes - 1).is_err()
+        );
+    }
+
+    #[test]
+    fn twin_elements_cover_the_same_polygons() {
+        let mut scene = Scene::default();
+        scene.materials.push(Material::default_grey());
+        scene.objects.push(Object { name: "t".into() });
+        let p = |x: f64, y: f64| DVec3::new(x, y, 0.0);
+        // A 3 x 1 rectangle (nu != nv) and a triangle.
+        scene.add_polygon(
+            &[p(0., 0.), p(3., 0.), p(3., 1.), p(0., 1.)],
+            ObjectId(0),
+            MaterialId(0),
+            1,
+        );
+        scene.add_polygon(
+            &[p(0., 2.), p(2., 2.), p(0.5, 4.)],
+            ObjectId(0),
+            MaterialId(0),
+            2,
+        );
+        assert_eq!(scene.make_two_sided(), 2);
+        let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(0.3)).unwrap();
+        assert_eq!(mesh.surface_elements.len(), 4);
+        let mut paired = 0;
+        for e in 0..mesh.len() {
+            let e = ElementId::from(e);
+            let t = mesh.twin_element(e).unwrap();
+            assert_ne!(mesh.surface[e.index()], mesh.surface[t.index()]);
+            assert_eq!(mesh.twin_element(t), Some(e));
+            assert!(mesh.centroid[e.index()].distance(mesh.centroid[t.index()]) < 1e-12);
+            assert!((mesh.area[e.index()] - mesh.area[t.index()]).abs() < 1e-12);
+            assert!((mesh.normal[e.index()] + mesh.normal[t.index()]).length() < 1e-12);
+            assert_eq!(mesh.occluder(e), mesh.occluder(t));
+            paired += 1;
+        }
+        assert_eq!(paired, mesh.len());
+        // The geometry is in the occlusion triangles once: 2 for the rectangle, 1 triangle.
+        let (tris, ids) = mesh.surface_triangles();
+        assert_eq!(tris.len(), 3);
+        assert!(ids.iter().all(|&i| i < 2));
     }
 
     #[test]

@@ -43,6 +43,7 @@
 use crate::error::{Error, Result};
 use crate::form_factor::analytic;
 use crate::geometry;
+use crate::ids::SurfaceId;
 use crate::mesh::Mesh;
 use crate::sampling::{self, Rng};
 use crate::visibility::{Ray, Visibility};
@@ -127,7 +128,7 @@ impl DirectLight {
                     poly: v.to_vec(),
                     normal,
                     e,
-                    surface: s as u32,
+                    surface: mesh.surface_occluder(SurfaceId(s as u32)),
                 })
             })
             .collect();
@@ -158,8 +159,8 @@ impl DirectLight {
         self.per_side * self.per_side
     }
 
-    /// Direct irradiance at point `x` (normal `n`, unit) of surface `surface`; `key` seeds the
-    /// light samples. Returns the irradiance and the number of shadow rays cast.
+    /// Direct irradiance at point `x` (normal `n`, unit) of the surface whose occluder id
+    /// ([`Mesh::occluder`]) is `surface`; `key` seeds the light samples. Returns the irradiance and the number of shadow rays cast.
     ///
     /// Adaptive: `m x m` stratified shadow rays first; when they disagree (the point is in a
     /// penumbra), a fresh, independent set of `PENUMBRA x` as many replaces them, so shadow
@@ -247,7 +248,7 @@ impl DirectLight {
             return (self.emission[e], 0);
         }
         let (hd, rays) =
-            self.direct_irradiance_with(x, mesh.normal[e], mesh.surface[e].0, key, refine);
+            self.direct_irradiance_with(x, mesh.normal[e], mesh.occluder(e.into()), key, refine);
         let hi = if smooth {
             super::interpolate(mesh, &self.indirect_vertex, e, x)
         } else {

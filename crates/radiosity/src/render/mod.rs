@@ -33,6 +33,7 @@ pub use camera::{auto_camera, PinholeCamera};
 pub use direct::DirectLight;
 
 use crate::error::{Error, Result};
+use crate::ids::ElementId;
 use crate::io::Image;
 use crate::mesh::{Mesh, NO_VERTEX};
 use crate::progress::Progress;
@@ -250,7 +251,8 @@ pub fn render_with(
                             );
                             sum += b;
                             cast += r;
-                            mesh.surface[hit.id as usize].0
+                            // Both sides of a two-sided surface count as one.
+                            mesh.occluder(ElementId(hit.id))
                         }
                         None => NO_ID,
                     };
@@ -532,14 +534,26 @@ impl Shader<'_> {
         key: u64,
         refine: usize,
     ) -> (DVec3, u64) {
-        let e = id as usize;
+        let mut e = id as usize;
         if e >= self.mesh.len() {
             return (DVec3::ZERO, 0);
         }
-        let n = self.mesh.normal[e];
-        let cos = n.dot(dir);
+        let mut n = self.mesh.normal[e];
+        let mut cos = n.dot(dir);
         if cos >= 0.0 {
-            return (DVec3::ZERO, 0);
+            // The back of an element: black, unless its surface is two-sided, where the
+            // element on the other side covers the same polygon.
+            match self.mesh.twin_element(ElementId::from(e)) {
+                Some(t) => {
+                    e = t.index();
+                    n = self.mesh.normal[e];
+                    cos = n.dot(dir);
+                    if cos >= 0.0 {
+                        return (DVec3::ZERO, 0);
+                    }
+                }
+                None => return (DVec3::ZERO, 0),
+            }
         }
         let hit_point = || {
             let idx = self.mesh.elements[e];

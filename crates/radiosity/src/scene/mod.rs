@@ -3,20 +3,26 @@
 //!
 //! Conventions: faces are one-sided, the front is the side from which the vertices run
 //! counter-clockwise; every face blocks light from both sides; only the front emits and
-//! reflects. `rho` is the diffuse reflectance (linear RGB, each channel in [0, 1)); `emission` is
+//! reflects. Two-sided surfaces (glTF `doubleSided`, or any scene through
+//! [`Scene::make_two_sided`]) are pairs of surfaces on the same geometry, the back a copy of the
+//! front with its vertices reversed ([`Scene::twins`]): each side has its own elements and
+//! unknowns, and the mesh keeps one copy of the geometry for occlusion, so a ray leaving one side
+//! never hits its twin (see [`crate::mesh::Mesh::occluder`]). `rho` is the diffuse reflectance (linear RGB, each channel in [0, 1)); `emission` is
 //! the emitted radiance L_e (linear RGB, >= 0); emitted radiosity is E = pi * L_e.
 //!
 //! Readers: [`obj`] (Wavefront OBJ + MTL), [`vs3`] (NIST View3D input), [`vtk`] (legacy VTK
-//! polygons) and [`builtin`] (scenes compiled into the binary).
+//! polygons), [`gltf`] (glTF 2.0, `.gltf` and `.glb`) and [`builtin`] (scenes compiled into the
+//! binary).
 
 pub mod builtin;
+pub mod gltf;
 pub mod obj;
 pub mod vs3;
 pub mod vtk;
 
 use crate::error::{Error, Result};
 use crate::geometry;
-use crate::ids::{MaterialId, ObjectId};
+use crate::ids::{MaterialId, ObjectId, SurfaceId};
 use glam::DVec3;
 use std::f64::consts::PI;
 use std::path::Path;
@@ -107,6 +113,9 @@ pub struct Scene {
     pub camera: Option<Camera>,
     /// Warnings found while loading (missing materials, dropped faces, ...).
     pub warnings: Vec<String>,
+    /// Two-sided surfaces: `(front, back)` pairs, the back a copy of the front with its
+    /// vertices reversed (see [`Scene::add_back_sides`]); every surface is in at most one pair.
+    pub twins: Vec<(SurfaceId, SurfaceId)>,
 }
 
 /// Axis-aligned bounds.
@@ -120,7 +129,8 @@ pub struct Bounds {
 
 impl Scene {
     /// Loads a scene: `name` is a built-in scene name (see [`builtin::NAMES`]) or a path to a
-    /// Wavefront OBJ (`.obj`), View3D (`.vs3`, see [`vs3`]) or legacy VTK (`.vtk`) file.
+    /// Wavefront OBJ (`.obj`), View3D (`.vs3`, see [`vs3`]), legacy VTK (`.vtk`) or glTF 2.0
+    /// (`.gltf`, `.glb`, see [`gltf`]) file.
     pub fn load(name: &str) -> Result<Scene> {
         if let Some(scene) = builtin::load(name)? {
             return Ok(scene);
@@ -135,10 +145,11 @@ impl Scene {
                 Some(ext) if ext == "obj" => obj::load(path),
                 Some(ext) if ext == "vs3" => vs3::load(path).map(|v| v.scene),
                 Some(ext) if ext == "vtk" => vtk::load(path),
+                Some(ext) if ext == "gltf" || ext == "glb" => gltf::load(path),
                 _ => Err(Error::parse(
                     name,
                     0,
-                    "unsupported scene format (supported: .obj, .vs3, .vtk)",
+                    "unsupported scene format (supported: .obj, .vs3, .vtk, .gltf, .glb)",
                 )),
             }
         } else {
@@ -217,6 +228,44 @@ impl Scene {
             }
         }
         self.surfaces.len() - before
+    }
+}
+
+impl Scene {
+    /// Makes the surfaces `range` two-sided: appends to [`Scene::surfaces`] a back side for each
+    /// (the same polygon with its vertices reversed, same object, material and line) and
+    /// records the pair in [`Scene::twins`]. Surfaces already in a pair are left alone.
+    /// Returns how many back sides were added.
+    pub fn add_back_sides(&mut self, range: std::ops::Range<usize>) -> usize {
+        let paired: std::collections::HashSet<u32> =
+            self.twins.iter().flat_map(|&(a, b)| [a.0, b.0]).collect();
+        let mut added = 0;
+        for s in range {
+            if paired.contains(&(s as u32)) || s >= self.surfaces.len() {
+                continue;
+            }
+            let front = &self.surfaces[s];
+            // v0 stays first: (v0, v_{n-1}, ..., v1).
+            let mut vertices = front.vertices.clone();
+            vertices[1..].reverse();
+            let back = Surface {
+                vertices,
+                ..front.clone()
+            };
+            self.surfaces.push(back);
+            self.twins.push((
+                SurfaceId(s as u32),
+                SurfaceId((self.surfaces.len() - 1) as u32),
+            ));
+            added += 1;
+        }
+        added
+    }
+
+    /// Makes every surface two-sided (the opt-in for formats without a two-sided flag, such as
+    /// OBJ): [`Scene::add_back_sides`] over all surfaces.
+    pub fn make_two_sided(&mut self) -> usize {
+        self.add_back_sides(0..self.surfaces.len())
     }
 }
 
