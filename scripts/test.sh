@@ -8,5 +8,9 @@ if ! command -v cargo >/dev/null 2>&1; then
   # shellcheck disable=SC1091
   source "$HOME/.cargo/env"
 fi
+# The Khronos glTF validator checks every .glb the tests write (skipped if npm is missing).
+if command -v npm >/dev/null 2>&1 && [ ! -d tools/gltf-validator/node_modules ]; then
+  npm ci --prefix tools/gltf-validator --no-audit --no-fund || echo "warning: gltf-validator not installed; glb validation skipped"
+fi
 cargo test --workspace --doc
 cargo test --workspace --all-targets

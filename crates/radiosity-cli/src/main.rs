@@ -27,7 +27,7 @@ enum Command {
     Render(render_cmd::RenderArgs),
     /// Solve the scene and write each object's radiosity as JSON.
     Solve(render_cmd::SolveCmdArgs),
-    /// Solve the scene and export the lit element mesh (PLY).
+    /// Solve the scene and export the lit element mesh (PLY, or baked glTF .glb).
     Export(render_cmd::ExportArgs),
     /// View (form) factors between objects or elements.
     ViewFactors(ViewFactorsArgs),

@@ -69,6 +69,10 @@ pub struct SolveArgs {
     /// No progress bars and no summary line.
     #[arg(short, long)]
     pub quiet: bool,
+    /// Make every surface two-sided (each side its own elements), for formats without a
+    /// two-sided flag such as OBJ; glTF `doubleSided` materials are two-sided anyway.
+    #[arg(long)]
+    pub two_sided: bool,
 }
 
 impl SolveArgs {
@@ -138,7 +142,10 @@ fn run_solve(a: &SolveArgs, indirect: bool) -> Result<Run> {
     let mut opts = a.options()?;
     opts.indirect = indirect;
     let t = Instant::now();
-    let scene = crate::load_scene(&a.scene, a.quiet)?;
+    let mut scene = crate::load_scene(&a.scene, a.quiet)?;
+    if a.two_sided {
+        scene.make_two_sided();
+    }
     let load = t.elapsed().as_secs_f64();
     let bar = Bar::new(a.quiet);
     let mut solved = pipeline::solve_scene(&scene, &opts, &bar)?;
@@ -418,7 +425,8 @@ pub fn solve_cmd(a: SolveCmdArgs) -> Result<()> {
 pub struct ExportArgs {
     #[command(flatten)]
     pub solve: SolveArgs,
-    /// Output mesh: .ply with per-vertex linear radiosity and 8-bit display colours.
+    /// Output mesh: .ply with per-vertex linear radiosity and 8-bit display colours, or .glb
+    /// (baked glTF: linear radiance in COLOR_0, unlit materials).
     #[arg(short, long)]
     pub output: PathBuf,
     /// Write ASCII PLY instead of binary.
@@ -434,15 +442,16 @@ pub struct ExportArgs {
 
 /// Runs `radiosity export`.
 pub fn export_cmd(a: ExportArgs) -> Result<()> {
-    match a.output.extension().and_then(|e| e.to_str()) {
-        Some("ply") => {}
+    let glb = match a.output.extension().and_then(|e| e.to_str()) {
+        Some("ply") => false,
+        Some("glb") => true,
         _ => {
             return Err(Error::InvalidArgument(format!(
-                "{}: unsupported mesh format (supported: .ply)",
+                "{}: unsupported mesh format (supported: .ply, .glb)",
                 a.output.display()
             )))
         }
-    }
+    };
     let display = Display {
         exposure: a.exposure,
         tonemap: Tonemap::from_name(&a.tonemap)?,
@@ -453,13 +462,22 @@ pub fn export_cmd(a: ExportArgs) -> Result<()> {
     } else {
         io::PlyFormat::Binary
     };
-    io::write_ply(
-        &a.output,
-        &run.solved.mesh,
-        &run.solved.solution.b,
-        format,
-        &display,
-    )?;
+    if glb {
+        io::write_glb(
+            &a.output,
+            &run.solved.mesh,
+            &run.solved.solution.b,
+            a.exposure,
+        )?;
+    } else {
+        io::write_ply(
+            &a.output,
+            &run.solved.mesh,
+            &run.solved.solution.b,
+            format,
+            &display,
+        )?;
+    }
     let timings = run.solved.timings;
     if let Some(p) = &a.solve.stats {
         write_json(p, &stats_json(&run, &timings, serde_json::json!({})))?;

@@ -235,3 +235,53 @@ fn direct_light_per_pixel_or_from_the_mesh() {
     let o = radiosity(&["render", "--direct", "sky", "-o", "x.png"]);
     assert!(!o.status.success());
 }
+
+#[test]
+fn too_many_elements_are_refused_at_once() {
+    // 100 million elements: refused from the element count, before meshing (the case
+    // ran over a minute without a word before this guard).
+    let o = radiosity(&[
+        "render",
+        "cornell",
+        "--elements",
+        "100000000",
+        "-o",
+        "x.png",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("elements needs") && err.contains("MiB"),
+        "{err}"
+    );
+}
+
+#[test]
+fn export_writes_a_glb_of_a_glb_scene_and_plates_are_two_sided_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("plates.obj");
+    std::fs::write(&obj, PLATES).unwrap();
+    let lit = dir.path().join("lit.glb");
+    let o = radiosity(&[
+        "export",
+        obj.to_str().unwrap(),
+        "--two-sided",
+        "--max-edge",
+        "0.5",
+        "--quiet",
+        "-o",
+        lit.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The glb reads back as a scene: 2 plates x 2 sides x 4 elements x 2 triangles.
+    let info = radiosity(&["info", lit.to_str().unwrap()]);
+    assert!(
+        info.status.success(),
+        "{}",
+        String::from_utf8_lossy(&info.stderr)
+    );
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(text.contains("bottom") && text.contains("top"), "{text}");
+    let bad = radiosity(&["export", "cornell", "-o", "x.obj"]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains(".ply, .glb"));
+}

@@ -1,6 +1,8 @@
 //! Canonical scenes for tests, benches and examples: the Cornell box, a closed furnace box,
 //! analytic plate pairs.
 
+pub mod gltf;
+
 use crate::ids::{MaterialId, ObjectId};
 use crate::scene::{Material, Object, Scene};
 use glam::DVec3;

@@ -1,4 +1,5 @@
-//! Output files: images ([`image`]: PNG, OpenEXR, Radiance HDR, PFM) and meshes ([`ply`]).
+//! Output files: images ([`image`]: PNG, OpenEXR, Radiance HDR, PFM) and meshes ([`ply`], and
+//! baked glTF [`glb`]).
 //!
 //! Every writer goes through [`write_atomic`]: the bytes are written to a fresh temporary file
 //! in the destination folder, flushed and synced, and only then renamed over the destination.
@@ -10,9 +11,11 @@
 //! `rename(2)` is (all local POSIX file systems; NTFS through `MoveFileEx`).
 
 pub mod factors;
+pub mod glb;
 pub mod image;
 pub mod ply;
 
+pub use self::glb::write_glb;
 pub use self::image::{auto_exposure, Display, Image, ImageFormat, Tonemap};
 pub use self::ply::{read_ply, write_ply, PlyData, PlyFormat};
 
