@@ -1,7 +1,8 @@
 //! glTF in, glb out: a scene exported as glb (built with `testing::gltf::scene_to_glb`, the way
 //! a modelling tool writes one: metres, a transformed root node, triangles, emissive strength)
 //! solves to the same per-object radiosity as the same scene as OBJ; the baked glb export holds
-//! the solution (COLOR_0 = B / pi), and the Khronos validator reports no error on any glb
+//! the solution (`_RADIOSITY` = B, COLOR_0 = B / pi x the stored scale, clamped to 1), and the
+//! Khronos validator reports no error on any glb
 //! written here (skipped with a message when node or `tools/gltf-validator/node_modules` is
 //! missing: `npm ci --prefix tools/gltf-validator`).
 
@@ -163,11 +164,16 @@ fn baked_glb_holds_the_solution_and_validates() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("lit.glb");
     write_glb(&path, &solved.mesh, &solved.solution.b, None).unwrap();
-    // Read it back with the gltf crate: per object, the area-weighted mean of COLOR_0 * pi over
+    // Read it back with the gltf crate: per object, the area-weighted mean of _RADIOSITY over
     // the triangles (vertex values averaged per triangle) against the solution's vertex
-    // radiosity means; names, counts and the unlit extension.
+    // radiosity means; COLOR_0 = min(1, B / pi x scale); names, counts, the unlit extension.
     let (doc, buffers, _) = gltf::import(&path).unwrap();
     assert!(doc.extensions_used().any(|e| e == "KHR_materials_unlit"));
+    let bytes = std::fs::read(&path).unwrap();
+    let glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
+    let json: serde_json::Value = serde_json::from_slice(&glb.json).unwrap();
+    let scale = json["asset"]["extras"]["radiance_scale"].as_f64().unwrap();
+    assert!(scale > 0.0);
     let vb = radiosity::render::vertex_radiosity(&solved.mesh, &solved.solution.b).unwrap();
     let mut triangles = 0;
     for node in doc.nodes() {
@@ -193,12 +199,24 @@ fn baked_glb_holds_the_solution_and_validates() {
                 .into_rgb_f32()
                 .map(|c| DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64))
                 .collect();
+            let acc = prim
+                .get(&gltf::Semantic::Extras("RADIOSITY".into()))
+                .unwrap();
+            let rad: Vec<DVec3> =
+                gltf::accessor::Iter::<[f32; 3]>::new(acc, |b| Some(&buffers[b.index()][..]))
+                    .unwrap()
+                    .map(|c| DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64))
+                    .collect();
+            for (c, r) in col.iter().zip(&rad) {
+                let want = (*r / std::f64::consts::PI * scale).min(DVec3::ONE);
+                assert!((*c - want).length() < 1e-5, "COLOR_0 {c} vs {want}");
+            }
             let idx: Vec<u32> = r.read_indices().unwrap().into_u32().collect();
             for t in idx.chunks(3) {
                 let (a, b, c) = (pos[t[0] as usize], pos[t[1] as usize], pos[t[2] as usize]);
                 let ar = 0.5 * (b - a).cross(c - a).length();
-                let mean = (col[t[0] as usize] + col[t[1] as usize] + col[t[2] as usize]) / 3.0;
-                sum += ar * mean * std::f64::consts::PI;
+                let mean = (rad[t[0] as usize] + rad[t[1] as usize] + rad[t[2] as usize]) / 3.0;
+                sum += ar * mean;
                 area += ar;
                 triangles += 1;
             }

@@ -9,9 +9,12 @@
 //!
 //! - `POSITION` (float VEC3, with its min and max);
 //! - `COLOR_0` (float VEC3): the linear radiance `L = B / pi` at the vertex (the area-weighted
-//!   mean of the elements sharing it, [`crate::render::vertex_radiosity`]), times `2^EV` when
-//!   an exposure `EV` is given (default none: the radiance itself);
-//! - `_RADIOSITY` (float VEC3, an application attribute): the unscaled radiosity `B`.
+//!   mean of the elements sharing it, [`crate::render::vertex_radiosity`]) times `2^EV`,
+//!   clamped to 1 (glTF requires colours in [0, 1]: emitters usually clamp, as in a photo).
+//!   `EV` is the given exposure, or by default the automatic one of the PNG writer (log-mean
+//!   luminance to 0.18, area weighted); the scale `2^EV` is stored in the asset's `extras`
+//!   (`{"radiance_scale": s}`), so `L = COLOR_0 / s` wherever it is below 1;
+//! - `_RADIOSITY` (float VEC3, an application attribute): the radiosity `B` itself, unscaled.
 //!
 //! Materials: `KHR_materials_unlit` (listed in `extensionsUsed`) with a white `baseColorFactor`,
 //! so the displayed colour is `COLOR_0` itself (glTF multiplies the two); the original base
@@ -22,6 +25,7 @@
 //! Tests check every file they write with the Khronos glTF validator (`tools/gltf-validator`).
 
 use crate::error::{Error, Result};
+use crate::io::image::auto_exposure_weighted;
 use crate::io::write_atomic;
 use crate::mesh::{Mesh, NO_VERTEX};
 use glam::DVec3;
@@ -39,7 +43,7 @@ const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 
 /// Writes `mesh` with element radiosity `b` (one per element) to `path` as a baked `.glb`;
-/// `exposure` (EV) scales `COLOR_0` by `2^EV`.
+/// `exposure` (EV) scales `COLOR_0` by `2^EV` (default: automatic, see the module header).
 pub fn write_glb(path: &Path, mesh: &Mesh, b: &[DVec3], exposure: Option<f64>) -> Result<()> {
     let bytes = glb_bytes(mesh, b, exposure)?;
     write_atomic(path, |w| std::io::Write::write_all(w, &bytes))
@@ -48,7 +52,14 @@ pub fn write_glb(path: &Path, mesh: &Mesh, b: &[DVec3], exposure: Option<f64>) -
 /// The `.glb` file [`write_glb`] writes, as bytes.
 pub fn glb_bytes(mesh: &Mesh, b: &[DVec3], exposure: Option<f64>) -> Result<Vec<u8>> {
     let vb = crate::render::vertex_radiosity(mesh, b)?;
-    let scale = 2f64.powf(exposure.unwrap_or(0.0));
+    let ev = exposure.unwrap_or_else(|| {
+        auto_exposure_weighted(
+            b.iter()
+                .zip(&mesh.area)
+                .map(|(v, a)| ((*v / PI).as_vec3().to_array(), *a)),
+        )
+    });
+    let scale = 2f64.powf(ev);
     if !scale.is_finite() {
         return Err(Error::InvalidArgument(format!(
             "exposure {exposure:?} gives no finite scale"
@@ -110,7 +121,12 @@ pub fn glb_bytes(mesh: &Mesh, b: &[DVec3], exposure: Option<f64>) -> Result<Vec<
                 .collect();
             let color: Vec<[f32; 3]> = verts
                 .iter()
-                .map(|&g| (vb[g as usize] / PI * scale).as_vec3().to_array())
+                .map(|&g| {
+                    (vb[g as usize] / PI * scale)
+                        .clamp(DVec3::ZERO, DVec3::ONE)
+                        .as_vec3()
+                        .to_array()
+                })
                 .collect();
             let rad: Vec<[f32; 3]> = verts
                 .iter()
@@ -203,7 +219,11 @@ pub fn glb_bytes(mesh: &Mesh, b: &[DVec3], exposure: Option<f64>) -> Result<Vec<
         })
         .collect();
     let mut doc = json!({
-        "asset": {"version": "2.0", "generator": concat!("radiosity ", env!("CARGO_PKG_VERSION"))},
+        "asset": {
+            "version": "2.0",
+            "generator": concat!("radiosity ", env!("CARGO_PKG_VERSION")),
+            "extras": {"radiance_scale": scale},
+        },
         "extensionsUsed": ["KHR_materials_unlit"],
         "scene": 0,
         "scenes": [{"nodes": (0..nodes.len()).collect::<Vec<_>>()}],
