@@ -20,7 +20,9 @@
 //! - Cast against a BVH over the *unmeshed* surfaces (ids = surfaces); the element hit is found
 //!   from the surface's grid ([`Locator`]), so the BVH is as small as the scene's input, however
 //!   fine the mesh. The sender's own surface is ignored (planar: it cannot be hit). A ray that
-//!   hits the back of a face, or nothing, is absorbed (faces are one-sided; open scenes lose it).
+//!   hits the back of a face, or nothing, is absorbed (faces are one-sided; open scenes lose it),
+//!   except on a two-sided surface, whose geometry is in the BVH once ([`Mesh::occluder`]):
+//!   there the back is the front of the other side ([`Mesh::twin`]).
 //! - Points from a [`Sampler`] sequence keyed by `(key, element)`: every estimate is a pure
 //!   function of its key, whatever the thread count. Shooting adds what arrives in a fixed order
 //!   (rays traced in parallel into a buffer, then summed block by block in ray order), so sums
@@ -285,7 +287,8 @@ impl<'a> RayTransport<'a> {
         let n = self.mesh.normal[i];
         let (t, s) = geometry::tangent_frame(n);
         let (surface, lift) = match self.target {
-            Target::Surfaces { .. } => (self.mesh.surface[i].0, 0.0),
+            // The occluder id: the surface, or the shared id of a two-sided pair.
+            Target::Surfaces { .. } => (self.mesh.occluder(ElementId(i as u32)), 0.0),
             Target::Elements { .. } => (i as u32, 1e-6 * self.mesh.area[i].sqrt()),
         };
         Origin {
@@ -312,9 +315,14 @@ impl<'a> RayTransport<'a> {
         match &self.target {
             Target::Surfaces { vis, locator } => match vis.closest_hit(&ray, o.surface) {
                 Some(h) => {
-                    let hs = SurfaceId(h.id);
+                    let mut hs = SurfaceId(h.id);
                     if self.surface_normal[hs.index()].dot(d) >= 0.0 {
-                        return NONE; // the back of a face: absorbed
+                        // The back of a face: the other side of a two-sided surface, or
+                        // absorbed.
+                        match self.mesh.twin(hs) {
+                            Some(t) => hs = t,
+                            None => return NONE,
+                        }
                     }
                     let hit = ray.origin.as_dvec3() + ray.dir.as_dvec3() * h.t as f64;
                     locator.element(hs, hit).0
@@ -457,7 +465,7 @@ impl<'a> RayTransport<'a> {
                 let seq = self.sampler.sequence(mix64(key ^ i as u64));
                 let poly = self.mesh.polygon(ElementId(i as u32));
                 let n_i = self.mesh.normal[i];
-                let surface = self.mesh.surface[i];
+                let surface = self.mesh.occluder(ElementId(i as u32));
                 let mut sum = DVec3::ZERO;
                 for r in 0..k {
                     let p = seq.point(r);
@@ -483,9 +491,10 @@ impl<'a> RayTransport<'a> {
                     if r2 > 0.0
                         && cos_x > 0.0
                         && cos_y > 0.0
-                        && self
-                            .vis
-                            .occluded(&Ray::segment(x, y), [surface.0, tri.surface.0])
+                        && self.vis.occluded(
+                            &Ray::segment(x, y),
+                            [surface, self.mesh.surface_occluder(tri.surface)],
+                        )
                     {
                         v -= cos_x * cos_y / (r2 * r2) / PI * tri.area;
                     }
