@@ -111,8 +111,7 @@ fn canyon_wall_factors_match_pyviewfactor() {
 /// `View3D 3.3 0 1 1 16` (program, version, output format 0 = text, encl = 1, emit = 1, 16
 /// surfaces), then the areas, one row per surface, and the emittances.
 fn view3d_expected() -> (Vec<f64>, Vec<Vec<f64>>, Vec<f64>) {
-    let text = std::fs::read_to_string(data("viewfactors/view3d/test_3d_test-expected-output.txt"))
-        .unwrap();
+    let text = std::fs::read_to_string(data("view3d/test_3d_test-expected-output.txt")).unwrap();
     let rows: Vec<Vec<f64>> = text
         .lines()
         .skip(1)

@@ -741,12 +741,13 @@ mod tests {
         let names: Vec<&str> = s.objects.iter().map(|o| o.name.as_str()).collect();
         assert_eq!(names, ["plate", "second", "node2"]);
         assert!((object_area(&s, "plate") - 2.0).abs() < 1e-6);
-        // Local (1, 0, 0) -> scaled (2, 0, 3) -> rotated (0, 2, 3) -> (10, 2, 3).
+        // Local (1, 0, 0) -> scaled (2, 0, 3) -> rotated (0, 2, 3) -> (10, 2, 3); local
+        // (1, 1, 0) -> (2, 1, 3) -> (-1, 2, 3) -> (9, 2, 3).
         let first = &s.surfaces[0];
         let want = [
             DVec3::new(10., 0., 3.),
             DVec3::new(10., 2., 3.),
-            DVec3::new(8., 2., 3.),
+            DVec3::new(9., 2., 3.),
         ];
         for (v, w) in first.vertices.iter().zip(want) {
             assert!(v.distance(w) < 1e-6, "{v} vs {w}");
