@@ -83,8 +83,9 @@ fn f_unit_squares() -> f64 {
 #[test]
 fn each_side_sees_its_own_half_space_and_the_plate_blocks_both_ways() {
     let scene = sandwich(1.0, 2.0, 0.5);
-    // Surfaces: 0 top, 1 plate front (+z), 2 bottom, 3 plate back (-z).
-    assert_eq!(scene.twins, vec![(SurfaceId(1), SurfaceId(3))]);
+    // Surfaces: 0 top, 1 plate front (+z), 2 plate back (-z, added right after its front),
+    // 3 bottom.
+    assert_eq!(scene.twins, vec![(SurfaceId(1), SurfaceId(2))]);
     let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(0.25)).unwrap();
     let occ = Occluders::from_mesh(&mesh);
     let want = f_unit_squares();
@@ -101,7 +102,7 @@ fn each_side_sees_its_own_half_space_and_the_plate_blocks_both_ways() {
             (top_to_front - want).abs() < tol * want,
             "{method}: top -> front {top_to_front} vs {want}"
         );
-        let back_to_bottom = surface_factor(&mesh, &f, 3, 2);
+        let back_to_bottom = surface_factor(&mesh, &f, 2, 3);
         assert!(
             (front_to_top - want).abs() < tol * want,
             "{method}: front -> top {front_to_top} vs {want}"
@@ -111,12 +112,12 @@ fn each_side_sees_its_own_half_space_and_the_plate_blocks_both_ways() {
             "{method}: back -> bottom {back_to_bottom} vs {want}"
         );
         // Each side sees nothing on the other side, nor its twin.
-        for (from, to) in [(1, 2), (3, 0), (1, 3), (3, 1), (0, 3), (2, 1)] {
+        for (from, to) in [(1, 3), (2, 0), (1, 2), (2, 1), (0, 2), (3, 1)] {
             let x = surface_factor(&mesh, &f, from, to);
             assert!(x == 0.0, "{method}: F {from} -> {to} = {x}");
         }
         // The plate blocks the emitters from each other entirely.
-        let through = surface_factor(&mesh, &f, 0, 2);
+        let through = surface_factor(&mesh, &f, 0, 3);
         assert!(
             through == 0.0,
             "{method}: top -> bottom through the plate {through}"
@@ -144,7 +145,7 @@ fn each_side_has_its_own_radiosity() {
     };
     let f = f_unit_squares();
     let pi = std::f64::consts::PI;
-    let (front, back) = (mean(1), mean(3));
+    let (front, back) = (mean(1), mean(2));
     assert!((front - 0.5 * pi * f).abs() < 1e-3 * front, "front {front}");
     assert!(
         (back - 0.5 * 2.0 * pi * f).abs() < 1e-3 * back,
