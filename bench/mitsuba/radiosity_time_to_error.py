@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -52,6 +53,10 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--target", type=float, default=0.02)
     ap.add_argument("--mitsuba", action="store_true", help="run time_to_error.py first")
+    ap.add_argument("--mitsuba-json", default=None,
+                    help="read Mitsuba's time_to_error.json from this file instead of running it")
+    ap.add_argument("--mitsuba-max-spp", type=int, default=16384,
+                    help="time_to_error.py --max-spp (it stops once past --target)")
     args = ap.parse_args()
     if args.scene_pos:
         args.scene = args.scene_pos
@@ -64,9 +69,12 @@ def main():
     mitsuba = None
     if args.mitsuba:
         subprocess.run([sys.executable, os.path.join(HERE, "time_to_error.py"), "--scene",
-                        args.scene, "--out", args.out, "--threads", str(args.threads)],
+                        args.scene, "--out", args.out, "--threads", str(args.threads),
+                        "--target", str(args.target), "--max-spp", str(args.mitsuba_max_spp)],
                        check=True)
         mitsuba = json.load(open(os.path.join(args.out, "time_to_error.json")))
+    elif args.mitsuba_json:
+        mitsuba = json.load(open(args.mitsuba_json))
 
     points = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -75,19 +83,24 @@ def main():
             cmd = [args.exe, "render", args.scene, "--quiet", "-o", img_path, "--width", "128",
                    "--height", "128", "--threads", str(args.threads), "--elements", str(n)] \
                 + CAMERA + args.options.split()
-            walls, errs = [], []
+            walls, cpus, errs = [], [], []
             for r in range(args.repeats):
                 t = time.perf_counter()
+                ru = resource.getrusage(resource.RUSAGE_CHILDREN)
                 subprocess.run(cmd + ["--seed", str(1000 + r)], check=True)
                 walls.append(time.perf_counter() - t)
+                ru2 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cpus.append(ru2.ru_utime + ru2.ru_stime - ru.ru_utime - ru.ru_stime)
                 errs.append(common.rel_rmse(read_pfm(img_path), ref))
             e = float(np.mean(errs))
             p = {"elements": n, "rel_rmse": e, "rel_rmse_runs": errs,
                  "rel_rmse_corrected": math.sqrt(max(e * e - ref_noise * ref_noise, 0.0)),
-                 "seconds": statistics.median(walls), "seconds_runs": walls}
+                 "seconds": statistics.median(walls), "seconds_runs": walls,
+                 "cpu_seconds": statistics.median(cpus), "cpu_seconds_runs": cpus}
             points.append(p)
-            print("elements %5d  rel RMSE %.3f%% (corrected %.3f%%)  %.3fs wall" % (
-                n, 100 * e, 100 * p["rel_rmse_corrected"], p["seconds"]), flush=True)
+            print("elements %5d  rel RMSE %.3f%% (corrected %.3f%%)  %.3fs wall  %.3fs cpu" % (
+                n, 100 * e, 100 * p["rel_rmse_corrected"], p["seconds"], p["cpu_seconds"]),
+                flush=True)
 
     reached = [p for p in points
                if p["rel_rmse"] <= args.target and p["rel_rmse_corrected"] <= args.target]
@@ -114,6 +127,14 @@ def main():
             doc["ratio_mitsuba_over_radiosity"] = first["seconds"] / best["seconds"]
             print("ratio (Mitsuba time to the target / radiosity's): %.1fx" % (
                 first["seconds"] / best["seconds"]))
+        if reached and isinstance(first, dict) and first.get("cpu_seconds"):
+            # Under a loaded machine wall time is mostly waiting: CPU seconds compare the work.
+            best_cpu = min(reached, key=lambda p: p["cpu_seconds"])
+            doc["time_to_target_cpu"] = best_cpu
+            doc["ratio_cpu_mitsuba_over_radiosity"] = first["cpu_seconds"] / best_cpu["cpu_seconds"]
+            print("CPU-seconds ratio (Mitsuba %.2f / radiosity %.3f at %d elements): %.1fx" % (
+                first["cpu_seconds"], best_cpu["cpu_seconds"], best_cpu["elements"],
+                first["cpu_seconds"] / best_cpu["cpu_seconds"]))
     with open(os.path.join(args.out, "radiosity_time_to_error.json"), "w") as f:
         json.dump(doc, f, indent=2)
 

@@ -114,8 +114,8 @@ def main():
             spp, 100 * e, 100 * p["rel_rmse_corrected"], p["seconds"], p["cpu_seconds"]),
             flush=True)
         reached = e <= args.target and p["rel_rmse_corrected"] <= args.target
-        if reached and len(points) > 1 and points[-2]["rel_rmse"] <= args.target:
-            break  # one point past the target for the interpolation
+        if reached and len(points) > 1:
+            break  # the first point past the target brackets it for the interpolation
         spp *= 2
 
     def first_reaching(key):

@@ -266,6 +266,15 @@ pub struct RenderArgs {
     /// Shadow rays per emitting surface per pixel sample with `--direct pixel` (a square).
     #[arg(long, default_value_t = 4)]
     pub light_samples: u32,
+    /// Emitting surfaces each pixel sample picks from the light tree with `--direct pixel`
+    /// (scenes with at most this many visit every one; 0: always visit every one).
+    #[arg(long, default_value_t = radiosity::render::direct::DEFAULT_LIGHT_PICKS)]
+    pub light_picks: usize,
+    /// Final gather: this many cosine-distributed rays per pixel sample read the solution's
+    /// reflected radiosity where they hit, so the first indirect bounce is computed per pixel
+    /// (needs `--direct pixel`; 0: indirect light from the elements).
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub final_gather: usize,
 }
 
 fn camera_for(a: &RenderArgs, scene: &Scene) -> Result<Camera> {
@@ -318,6 +327,11 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
             "--light-samples must be at least 1".into(),
         ));
     }
+    if a.final_gather > 0 && !per_pixel {
+        return Err(Error::InvalidArgument(
+            "--final-gather needs --direct pixel".into(),
+        ));
+    }
     let run = run_solve(&a.solve, per_pixel)?;
     let mut timings = run.solved.timings;
     let t = Instant::now();
@@ -334,11 +348,11 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
     };
     let t = Instant::now();
     let direct = match &run.solved.indirect {
-        Some(ind) if per_pixel => Some(render::DirectLight::new(
-            &run.solved.mesh,
-            ind,
-            a.light_samples,
-        )?),
+        Some(ind) if per_pixel => Some(
+            render::DirectLight::new(&run.solved.mesh, ind, a.light_samples)?
+                .with_picks(a.light_picks)
+                .with_final_gather(a.final_gather),
+        ),
         _ => None,
     };
     let (image, light_rays) = render::render_with(
@@ -356,6 +370,7 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
             "width": a.width, "height": a.height, "spp": params.spp,
             "primary_rays": (a.width * a.height) as u64 * params.spp as u64,
             "direct": a.direct, "light_shadow_rays": light_rays,
+            "light_picks": a.light_picks, "final_gather": a.final_gather,
         });
         write_json(p, &stats_json(&run, &timings, extra))?;
     }

@@ -36,10 +36,21 @@
 //! Only the *emitted* part `E_k` of an emitter is direct; light the emitter reflects is in the
 //! indirect term, as it is in the element solution.
 //!
+//! Many emitters (Kok & Jansen 1991 select sources per point; here by importance): with more
+//! emitting surfaces than `picks` (default [`DEFAULT_LIGHT_PICKS`] = 8, `--light-picks`), a
+//! pixel sample does not visit every one: it draws `picks` stratified picks from a light tree
+//! ([`super::light_tree`]: power, distance and orientation bounds) and divides each emitter's
+//! term above by its pick probability, `H_direct ~= (1/P) sum_j E_kj F(x -> kj) V_kj / p(kj)`.
+//! Unbiased (every emitter that can light `x` has `p > 0`), the same answer in expectation as
+//! visiting all; scenes with at most `picks` emitting surfaces (the Cornell box has one) still
+//! visit every one, bit for bit as before. `picks = 0` always visits every one.
+//!
 //! Cost: per pixel sample, one point-to-polygon factor and `m^2` shadow rays (plus the
-//! refinement in a penumbra) per emitting surface (not per emitter element): linear in the number of emitting surfaces, meant for
-//! scenes with a few area lights. Memory: the vertex values of `H_indirect`.
+//! refinement in a penumbra) per emitting surface visited: at most `picks` of them, plus
+//! `O(picks log n)` tree nodes. Memory: the vertex values of `H_indirect`, the emitters and a
+//! tree of `2n` nodes.
 
+use super::light_tree::{LightBounds, LightTree};
 use crate::error::{Error, Result};
 use crate::form_factor::analytic;
 use crate::geometry;
@@ -82,6 +93,10 @@ struct Emitter {
     surface: u32,
 }
 
+/// Emitting surfaces a pixel sample picks from the light tree by default; scenes with at most
+/// this many emitting surfaces visit every one (no picking noise at the same cost).
+pub const DEFAULT_LIGHT_PICKS: usize = 8;
+
 /// Everything the renderer needs to recompute direct light at pixel samples.
 pub struct DirectLight {
     emitters: Vec<Emitter>,
@@ -95,6 +110,12 @@ pub struct DirectLight {
     emission: Vec<DVec3>,
     /// Points per emitter side (`m`).
     per_side: usize,
+    /// The light tree over `emitters`.
+    tree: LightTree,
+    /// Picks per pixel sample (0: visit every emitter).
+    picks: usize,
+    /// Final-gather rays per pixel sample (0: indirect light from the elements).
+    final_gather: usize,
 }
 
 impl DirectLight {
@@ -114,7 +135,7 @@ impl DirectLight {
                 "light samples must be at least 1".into(),
             ));
         }
-        let emitters = mesh
+        let emitters: Vec<Emitter> = mesh
             .surface_polys
             .iter()
             .enumerate()
@@ -131,8 +152,28 @@ impl DirectLight {
                 })
             })
             .collect();
+        let bounds: Vec<LightBounds> = emitters
+            .iter()
+            .map(|em| LightBounds {
+                lo: em
+                    .poly
+                    .iter()
+                    .copied()
+                    .fold(DVec3::splat(f64::INFINITY), DVec3::min),
+                hi: em
+                    .poly
+                    .iter()
+                    .copied()
+                    .fold(DVec3::splat(f64::NEG_INFINITY), DVec3::max),
+                power: geometry::area(&em.poly) * em.e.element_sum() / 3.0,
+                normal: em.normal,
+            })
+            .collect();
         let (tris, ids) = mesh.surface_triangles();
         Ok(DirectLight {
+            tree: LightTree::build(&bounds),
+            picks: DEFAULT_LIGHT_PICKS,
+            final_gather: 0,
             emitters,
             occluders: Visibility::build(&tris, &ids),
             indirect: indirect.to_vec(),
@@ -141,6 +182,39 @@ impl DirectLight {
             emission: mesh.emission(),
             per_side: ((samples as f64).sqrt().floor() as usize).max(1),
         })
+    }
+
+    /// Sets the emitting surfaces picked per pixel sample from the light tree (0: visit every
+    /// one; scenes with at most `picks` emitting surfaces visit every one as well).
+    pub fn with_picks(mut self, picks: usize) -> Self {
+        self.picks = picks;
+        self
+    }
+
+    /// Sets the final-gather rays per pixel sample (0: off; see [`super::gather`]).
+    pub fn with_final_gather(mut self, rays: usize) -> Self {
+        self.final_gather = rays;
+        self
+    }
+
+    /// Light picks per pixel sample (0: every emitter).
+    pub fn picks(&self) -> usize {
+        self.picks
+    }
+
+    /// Final-gather rays per pixel sample.
+    pub fn final_gather(&self) -> usize {
+        self.final_gather
+    }
+
+    /// Reflectance of element `e`.
+    pub(crate) fn rho(&self, e: usize) -> DVec3 {
+        self.rho[e]
+    }
+
+    /// Emitted radiosity of element `e`.
+    pub(crate) fn emission(&self, e: usize) -> DVec3 {
+        self.emission[e]
     }
 
     /// Number of emitting surfaces.
@@ -180,54 +254,88 @@ impl DirectLight {
     ) -> (DVec3, u64) {
         let mut h = DVec3::ZERO;
         let mut rays = 0u64;
-        for (k, em) in self.emitters.iter().enumerate() {
-            if em.surface == surface {
-                continue;
+        let picks = self.picks;
+        if picks == 0 || self.emitters.len() <= picks {
+            for k in 0..self.emitters.len() {
+                let (hk, r) = self.emitter_irradiance(k, x, n, surface, key, refine);
+                h += hk;
+                rays += r;
             }
-            let f = analytic::point_to_polygon(x, n, &em.poly);
-            if f <= 0.0 {
-                continue;
+        } else {
+            // `picks` stratified picks from the light tree, each divided by its probability.
+            let mut rng = Rng::new(sampling::mix64(key ^ 0x6a09_e667_f3bc_c909));
+            for j in 0..picks {
+                let u = (j as f64 + rng.next_f64()) / picks as f64;
+                let Some((k, p)) = self.tree.sample(x, n, u) else {
+                    break;
+                };
+                let pick_key = sampling::mix64(key ^ (j as u64 + 1).wrapping_mul(0x9e37_79b9));
+                let (hk, r) = self.emitter_irradiance(k as usize, x, n, surface, pick_key, refine);
+                h += hk / (p * picks as f64);
+                rays += r;
             }
-            let mut rng = Rng::new(sampling::mix64(key ^ (k as u64).wrapping_mul(0x2545_f491)));
-            let mut side = self.per_side;
-            let v = loop {
-                let (mut seen, mut total, mut blocked) = (0.0, 0.0, 0usize);
-                // `side x side` jittered strata, drawn in the order of
-                // `sampling::stratified_points`, without storing them.
-                let inv = 1.0 / side as f64;
-                for cell in 0..side * side {
-                    let (a, b) = ((cell / side) as f64, (cell % side) as f64);
-                    let u = (a + rng.next_f64()) * inv;
-                    let w = (b + rng.next_f64()) * inv;
-                    let y = sampling::point_on_polygon(&em.poly, u, w);
-                    let d = y - x;
-                    let w = n.dot(d).max(0.0) * (-em.normal.dot(d)).max(0.0);
-                    if w <= 0.0 {
-                        continue;
-                    }
-                    let r2 = d.length_squared();
-                    let kern = w / (r2 * r2);
-                    total += kern;
-                    rays += 1;
-                    if self
-                        .occluders
-                        .occluded(&Ray::segment(x, y), [surface, em.surface])
-                    {
-                        blocked += 1;
-                    } else {
-                        seen += kern;
-                    }
-                }
-                let mixed = blocked > 0 && seen > 0.0;
-                if mixed && refine > self.per_side && side == self.per_side {
-                    side = refine;
-                    continue;
-                }
-                break if total > 0.0 { seen / total } else { 0.0 };
-            };
-            h += em.e * (f * v);
         }
         (h, rays)
+    }
+
+    /// Direct irradiance at `x` from emitter `k` alone (the exact unoccluded factor times the
+    /// kernel-weighted visible fraction, see the module header), and the shadow rays cast.
+    fn emitter_irradiance(
+        &self,
+        k: usize,
+        x: DVec3,
+        n: DVec3,
+        surface: u32,
+        key: u64,
+        refine: usize,
+    ) -> (DVec3, u64) {
+        let em = &self.emitters[k];
+        let mut rays = 0u64;
+        if em.surface == surface {
+            return (DVec3::ZERO, 0);
+        }
+        let f = analytic::point_to_polygon(x, n, &em.poly);
+        if f <= 0.0 {
+            return (DVec3::ZERO, 0);
+        }
+        let mut rng = Rng::new(sampling::mix64(key ^ (k as u64).wrapping_mul(0x2545_f491)));
+        let mut side = self.per_side;
+        let v = loop {
+            let (mut seen, mut total, mut blocked) = (0.0, 0.0, 0usize);
+            // `side x side` jittered strata, drawn in the order of
+            // `sampling::stratified_points`, without storing them.
+            let inv = 1.0 / side as f64;
+            for cell in 0..side * side {
+                let (a, b) = ((cell / side) as f64, (cell % side) as f64);
+                let u = (a + rng.next_f64()) * inv;
+                let w = (b + rng.next_f64()) * inv;
+                let y = sampling::point_on_polygon(&em.poly, u, w);
+                let d = y - x;
+                let w = n.dot(d).max(0.0) * (-em.normal.dot(d)).max(0.0);
+                if w <= 0.0 {
+                    continue;
+                }
+                let r2 = d.length_squared();
+                let kern = w / (r2 * r2);
+                total += kern;
+                rays += 1;
+                if self
+                    .occluders
+                    .occluded(&Ray::segment(x, y), [surface, em.surface])
+                {
+                    blocked += 1;
+                } else {
+                    seen += kern;
+                }
+            }
+            let mixed = blocked > 0 && seen > 0.0;
+            if mixed && refine > self.per_side && side == self.per_side {
+                side = refine;
+                continue;
+            }
+            break if total > 0.0 { seen / total } else { 0.0 };
+        };
+        (em.e * (f * v), rays)
     }
 
     /// Radiosity at point `x` of element `e` seen from the front: emission plus reflected
@@ -396,6 +504,136 @@ mod tests {
         );
         assert_eq!(b, DVec3::new(1.0, 2.0, 3.0) * PI);
         assert_eq!(rays, 0);
+    }
+
+    /// A 10 x 10 floor (z = 0, facing up) under `count` small square lights at z = 3 (facing
+    /// down, emitted radiance growing with the index), and optionally a two-sided blocker at
+    /// z = 1.5 covering x < 3.
+    fn many_lights(count: usize, blocker: bool) -> (Scene, Vec<Vec<DVec3>>) {
+        let mut s = Scene::default();
+        s.materials.push(Material {
+            name: "grey".into(),
+            rho: DVec3::splat(0.5),
+            emission: DVec3::ZERO,
+        });
+        s.objects.push(Object {
+            name: "floor".into(),
+        });
+        s.add_polygon(
+            &crate::testing::rect_z(0.0, 10.0, 0.0, 10.0, 0.0, true),
+            ObjectId(0),
+            MaterialId(0),
+            1,
+        );
+        let mut rng = Rng::new(17);
+        let mut polys = Vec::new();
+        for k in 0..count {
+            s.materials.push(Material {
+                name: format!("light{k}"),
+                rho: DVec3::ZERO,
+                emission: DVec3::new(1.0, 0.5, 0.25) * (1.0 + k as f64 / count as f64),
+            });
+            s.objects.push(Object {
+                name: format!("light{k}"),
+            });
+            let (cx, cy) = (1.0 + 8.0 * rng.next_f64(), 1.0 + 8.0 * rng.next_f64());
+            let p = crate::testing::rect_z(cx - 0.2, cx + 0.2, cy - 0.2, cy + 0.2, 3.0, false);
+            s.add_polygon(&p, ObjectId(k as u32 + 1), MaterialId(k as u32 + 1), 2 + k);
+            polys.push(p);
+        }
+        if blocker {
+            s.objects.push(Object {
+                name: "blocker".into(),
+            });
+            let o = ObjectId(count as u32 + 1);
+            s.add_polygon(
+                &crate::testing::rect_z(-1.0, 3.0, -1.0, 11.0, 1.5, false),
+                o,
+                MaterialId(0),
+                3 + count,
+            );
+            s.add_polygon(
+                &crate::testing::rect_z(-1.0, 3.0, -1.0, 11.0, 1.5, true),
+                o,
+                MaterialId(0),
+                4 + count,
+            );
+        }
+        (s, polys)
+    }
+
+    /// Mean and standard error of the mean of the red channel over `keys` keys.
+    fn mean_se(dl: &DirectLight, x: DVec3, keys: u64) -> (f64, f64) {
+        let (mut m, mut q) = (0.0, 0.0);
+        for key in 0..keys {
+            let h = dl.direct_irradiance(x, DVec3::Z, 0, key).0.x;
+            m += h;
+            q += h * h;
+        }
+        let m = m / keys as f64;
+        let var = (q / keys as f64 - m * m).max(0.0);
+        (m, (var / keys as f64).sqrt())
+    }
+
+    #[test]
+    fn light_tree_picks_are_unbiased_against_the_analytic_sum_and_the_exhaustive_estimator() {
+        let count = 120;
+        for blocker in [false, true] {
+            let (s, polys) = many_lights(count, blocker);
+            let mesh = Mesh::subdivide(&s, crate::mesh::MeshParams::Coarse).unwrap();
+            let zero = vec![DVec3::ZERO; mesh.len()];
+            let all = DirectLight::new(&mesh, &zero, 4).unwrap().with_picks(0);
+            let picked = DirectLight::new(&mesh, &zero, 4).unwrap().with_picks(4);
+            assert_eq!(all.emitters(), count);
+            for x in [DVec3::new(2.0, 3.0, 0.0), DVec3::new(7.5, 6.0, 0.0)] {
+                let (ma, sa) = mean_se(&all, x, 400);
+                let (mp, sp) = mean_se(&picked, x, 4000);
+                let tol = 4.0 * (sa * sa + sp * sp).sqrt();
+                assert!(
+                    (ma - mp).abs() <= tol,
+                    "{x} {blocker}: all {ma} picked {mp} +- {tol}"
+                );
+                if !blocker || x.x > 6.0 {
+                    // Nothing between x and the lights (a segment from x = 7.5 to a light at
+                    // x >= 1 crosses z = 1.5 at x >= 4.25, past the blocker): the exhaustive
+                    // pass is the analytic sum exactly, and the picks agree with it in
+                    // expectation.
+                    let want: f64 = polys
+                        .iter()
+                        .enumerate()
+                        .map(|(k, p)| {
+                            PI * (1.0 + k as f64 / count as f64) * point_to_polygon(x, DVec3::Z, p)
+                        })
+                        .sum();
+                    assert!(
+                        sa == 0.0 && (ma - want).abs() <= 1e-12 * want,
+                        "{ma} vs {want}"
+                    );
+                    assert!((mp - want).abs() <= 4.0 * sp, "{mp} vs {want} +- {sp}");
+                    // A pick costs at most 4 shadow rays: 16 per sample instead of 480.
+                    let (_, rays) = picked.direct_irradiance(x, DVec3::Z, 0, 1);
+                    assert!(rays <= 16, "{rays}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn few_emitters_are_visited_every_one() {
+        // One light: picking and visiting give the same bits.
+        let s = scene(true);
+        let mesh = Mesh::subdivide(&s, crate::mesh::MeshParams::Coarse).unwrap();
+        let zero = vec![DVec3::ZERO; mesh.len()];
+        let a = DirectLight::new(&mesh, &zero, 4).unwrap();
+        let b = DirectLight::new(&mesh, &zero, 4).unwrap().with_picks(0);
+        assert_eq!(a.picks(), DEFAULT_LIGHT_PICKS);
+        for key in 0..20 {
+            let x = DVec3::new(-0.3, 0.1, 0.0);
+            assert_eq!(
+                a.direct_irradiance(x, DVec3::Z, 0, key),
+                b.direct_irradiance(x, DVec3::Z, 0, key)
+            );
+        }
     }
 
     #[test]

@@ -19,6 +19,11 @@
 //!   quads (the hit point's (u, v) by inverting the bilinear map; exact for parallelograms).
 //!   Linear radiosity fields are reproduced exactly away from surface borders.
 //!
+//! Light per pixel sample (optional, [`render_with`] with a [`DirectLight`]): direct light from
+//! the emitters recomputed at every sample ([`direct`]; many emitters picked from a
+//! [`light_tree`]), and the indirect light either read from the elements or gathered by `N`
+//! cosine rays per sample ([`gather`], `DirectLight::with_final_gather`).
+//!
 //! Parameters ([`RenderParams`], defaults): 512 x 512, 4 samples per pixel, the Cornell camera,
 //! smooth shading, seed 0. Sample positions depend only on (seed, pixel, sample), so an image is
 //! the same for any number of threads.
@@ -28,6 +33,8 @@
 
 pub mod camera;
 pub mod direct;
+pub mod gather;
+pub mod light_tree;
 
 pub use camera::{auto_camera, PinholeCamera};
 pub use direct::DirectLight;
@@ -162,6 +169,7 @@ pub fn render_with(
     };
     // Penumbra refinement of the first pass (edge passes take enough samples without it).
     let refine = direct.map_or(0, |d| direct::refine_side(spp, d.per_side()));
+    let emission = mesh.emission();
     let shader = Shader {
         mesh,
         b,
@@ -169,7 +177,16 @@ pub fn render_with(
         direct,
         smooth: params.shading == Shading::Smooth,
         seed: params.seed,
+        gather: gather::Gather {
+            mesh,
+            vis,
+            b,
+            vertex_b: vertex_b.as_deref(),
+            emission: &emission,
+            seed: params.seed,
+        },
     };
+    let gather_rays = direct.map_or(0, |d| d.final_gather());
     let strata = {
         let k = (spp as f64).sqrt().round() as usize;
         (k * k == spp).then_some(k)
@@ -185,11 +202,7 @@ pub fn render_with(
     // Per pixel: the smallest and largest surface id its samples saw (NO_ID for a miss), and
     // flags: 1 = a sample saw an emitter, 2 = one saw something else (or nothing).
     let mut sig = vec![(0u32, 0u32, 0u8); w * h];
-    let emissive: Vec<bool> = mesh
-        .emission()
-        .iter()
-        .map(|e| e.max_element() > 0.0)
-        .collect();
+    let emissive: Vec<bool> = emission.iter().map(|e| e.max_element() > 0.0).collect();
     progress.start("render", h as u64);
     for row0 in (0..h).step_by(rows_per_batch) {
         let rows = rows_per_batch.min(h - row0);
@@ -241,12 +254,19 @@ pub fn render_with(
                     };
                     let surf = match hits[s] {
                         Some(hit) => {
+                            let st = gather::Stratum {
+                                pixel: (row0 * w + p) as u64,
+                                index: s - p * spp,
+                                count: spp,
+                                rays: gather_rays,
+                            };
                             let (b, r) = shader.radiosity(
                                 cam.origin,
                                 dirs[s],
                                 hit.id,
                                 (row0 * w * spp + s) as u64,
                                 refine,
+                                st,
                             );
                             sum += b;
                             cast += r;
@@ -319,7 +339,19 @@ pub fn render_with(
                         match vis.closest_hit(&ray, NO_ID) {
                             Some(hit) => {
                                 let key = ((pix * (1 << 20) + first + s) as u64) | (1 << 63);
-                                let (b, r) = shader.radiosity(cam.origin, d, hit.id, key, 0);
+                                // About the pixel's first-pass gather budget, at least one
+                                // ray per sample.
+                                let st = gather::Stratum {
+                                    pixel: (pix as u64) | (1 << 62),
+                                    index: s,
+                                    count,
+                                    rays: if gather_rays == 0 {
+                                        0
+                                    } else {
+                                        (gather_rays * spp).div_ceil(count)
+                                    },
+                                };
+                                let (b, r) = shader.radiosity(cam.origin, d, hit.id, key, 0, st);
                                 sum += b;
                                 cast += r;
                                 if emissive[hit.id as usize] {
@@ -518,6 +550,7 @@ struct Shader<'a> {
     direct: Option<&'a DirectLight>,
     smooth: bool,
     seed: u64,
+    gather: gather::Gather<'a>,
 }
 
 impl Shader<'_> {
@@ -531,6 +564,7 @@ impl Shader<'_> {
         id: u32,
         key: u64,
         refine: usize,
+        st: gather::Stratum,
     ) -> (DVec3, u64) {
         let e = id as usize;
         if e >= self.mesh.len() {
@@ -550,7 +584,17 @@ impl Shader<'_> {
         };
         if let Some(dl) = self.direct {
             let key = crate::sampling::mix64(self.seed ^ crate::sampling::mix64(key));
-            return dl.radiosity(self.mesh, e, hit_point(), self.smooth, key, refine);
+            if st.rays == 0 {
+                return dl.radiosity(self.mesh, e, hit_point(), self.smooth, key, refine);
+            }
+            let rho = dl.rho(e);
+            if rho.max_element() <= 0.0 {
+                return (dl.emission(e), 0);
+            }
+            let x = hit_point();
+            let (hd, rays) = dl.direct_irradiance_with(x, n, self.mesh.surface[e].0, key, refine);
+            let hi = self.gather.irradiance(x, n, e, st);
+            return (dl.emission(e) + rho * (hd + hi), rays);
         }
         let b = match self.vertex_b {
             None => self.b[e],
