@@ -10,11 +10,12 @@ OUT=${1:-bench/out/many_lights}
 shift || true
 mkdir -p "$OUT"
 EXE=${EXE:-target/release/radiosity}
+NICE=${NICE:-nice -n 19}
 python3 bench/many_lights/room.py "$OUT/room.obj"
 CAM=(--camera-origin 6,1.7,0.4 --camera-target 6,0.9,9 --fov 80)
 for picks in 0 8; do
-  /usr/bin/time -f "picks $picks: %e s wall, %M KiB peak RSS" \
-    "$EXE" render "$OUT/room.obj" --quiet --quality preview --width 512 --height 384 --spp 4 \
+  $NICE /usr/bin/time -f "picks $picks: %e s wall, %U s user + %S s sys CPU, %M KiB peak RSS" \
+    "$EXE" render "$OUT/room.obj" --quiet --quality preview --width 256 --height 192 --spp 4 \
     "${CAM[@]}" --light-picks "$picks" -o "$OUT/room_picks$picks.pfm" \
     --stats "$OUT/room_picks$picks.json" "$@"
   python3 -c "import json,sys; s=json.load(open(sys.argv[1])); t=s['timings_s']; print('  picks %s: %d elements, form factors %.2f s, solve %.2f s, render %.2f s, %d shadow rays' % (sys.argv[2], s['elements'], t['form_factors'], t['solve'], t['render'], s['light_shadow_rays']))" "$OUT/room_picks$picks.json" "$picks"

@@ -103,9 +103,8 @@ fn final_gather_agrees_with_the_element_indirect_light() {
         let mut m = [0.0f64; 3];
         for y in ty * 8..ty * 8 + 8 {
             for x in tx * 8..tx * 8 + 8 {
-                let p = img.get(x, y);
-                for c in 0..3 {
-                    m[c] += p[c] as f64 / 64.0;
+                for (mc, pc) in m.iter_mut().zip(img.get(x, y)) {
+                    *mc += pc as f64 / 64.0;
                 }
             }
         }
