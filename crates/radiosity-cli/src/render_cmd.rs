@@ -267,7 +267,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 4)]
     pub light_samples: u32,
     /// Emitting surfaces each pixel sample picks from the light tree with `--direct pixel`
-    /// (scenes with at most this many visit every one; 0: always visit every one).
+    /// (scenes with at most this many visit every one; 0, the default: always visit every one).
     #[arg(long, default_value_t = radiosity::render::direct::DEFAULT_LIGHT_PICKS)]
     pub light_picks: usize,
     /// Final gather: this many cosine-distributed rays per pixel sample read the solution's
