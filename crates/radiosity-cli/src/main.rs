@@ -4,6 +4,7 @@
 
 mod progress;
 mod render_cmd;
+mod thermal_cmd;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use radiosity::form_factor::{self, MethodSettings, Occluders, METHOD_NAMES};
@@ -33,6 +34,8 @@ enum Command {
     ViewFactors(ViewFactorsArgs),
     /// Summary of a scene: objects, surfaces, triangles, area, emitters, bounds.
     Info(InfoArgs),
+    /// Grey-body radiative exchange: temperatures, heat fluxes, Gebhart factors.
+    Thermal(thermal_cmd::ThermalArgs),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -140,6 +143,7 @@ fn main() -> ExitCode {
         Command::Export(a) => render_cmd::export_cmd(a),
         Command::ViewFactors(a) => view_factors(a),
         Command::Info(a) => info(a),
+        Command::Thermal(a) => thermal_cmd::thermal_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -51,6 +51,7 @@ pub mod sampling;
 pub mod scene;
 pub mod solve;
 pub mod testing;
+pub mod thermal;
 pub mod transport;
 pub mod visibility;
 

@@ -11,6 +11,7 @@
 
 pub mod factors;
 pub mod image;
+pub mod npz;
 pub mod ply;
 
 pub use self::image::{auto_exposure, Display, Image, ImageFormat, Tonemap};
