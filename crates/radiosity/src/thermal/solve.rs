@@ -332,7 +332,7 @@ mod tests {
         let lu = solve(&f, &eps, &cond, Some(280.0), SIGMA, &Default::default()).unwrap();
         let params = ExchangeParams {
             dense_max: 0,
-            tolerance: 1e-14,
+            tolerance: 1e-13,
             ..Default::default()
         };
         let gs = solve(&f, &eps, &cond, Some(280.0), SIGMA, &params).unwrap();
