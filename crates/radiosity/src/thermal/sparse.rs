@@ -515,8 +515,11 @@ mod tests {
                 }
             }
         }
-        assert!(missed < 3e-3, "largest missed factor {missed}");
-        assert!((stats.row_sum - 1.0).abs() < 3e-3, "{stats:?}");
+        // Both ends miss a pair with probability exp(-rays (F_ij + F_ji)): over the ~11,000
+        // pairs here, factors up to about 0.005 can be missed (0.0042 was, at seed 0), never
+        // 0.01 (probability 1e-9 per pair).
+        assert!(missed < 0.01, "largest missed factor {missed}");
+        assert!((stats.row_sum - 1.0).abs() < 0.01, "{stats:?}");
         assert!((stats.ray_row_sum - 1.0).abs() < 1e-4, "{stats:?}");
         let c = super::super::check(&csr, 1e-6);
         assert!(c.reciprocity < 1e-12);
