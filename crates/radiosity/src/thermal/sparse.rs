@@ -35,6 +35,15 @@
 //! counts as leaving to the environment; the statistics report the mean missed row sum as
 //! `ray_row_sum - row_sum`); pairs whose visibility is sampled carry its noise.
 //!
+//! **Known gap (measured):** on fine meshes most of a row's mass sits in factors below
+//! `1 / rays`, and discovery loses much of it. Two 1 m plates 1 m apart with a cube between
+//! them, 700 elements (`tests/thermal.rs`, `sparse_factors_agree_with_dense_ones_...`, at
+//! present `#[ignore]`d): the top plate's net power came out -238 W with sparse factors
+//! against -496 W with the dense `exact` matrix, the lost exchange going to the environment.
+//! The fix is discovery by surface pairs (rays or shafts between the unmeshed surfaces, then
+//! every element pair of each visible surface pair, bounded by `min_factor` and `cutoff`),
+//! not yet written.
+//!
 //! The CSR is written in scipy's `.npz` layout ([`Csr::write_npz`]): `data` (f64), `indices`
 //! and `indptr` (int32, or int64 past 2^31 entries), `shape` (int64), `format` (`b"csr"`):
 //! `scipy.sparse.load_npz` reads it.
