@@ -75,7 +75,7 @@ pub fn check(f: &dyn Factors, tolerance: f64) -> Checks {
                 let aj = f.area(j);
                 let gij = ai * x;
                 let gji = aj * f.get(j, i);
-                if !(gij >= 0.0 && gij <= ai.min(aj) * (1.0 + 1e-9)) {
+                if !(0.0..=ai.min(aj) * (1.0 + 1e-9)).contains(&gij) {
                     bad += 1;
                 }
                 let diff = (gij - gji).abs();
