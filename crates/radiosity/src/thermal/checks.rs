@@ -25,10 +25,11 @@
 //! - `least-squares`: closed enclosures. The smallest relative change of `G` that restores
 //!   closure, `min sum ((G_ij - G^_ij) / G^_ij)^2` subject to `sum_j G_ij = A_i` (Lawson,
 //!   *Int. J. Heat Mass Transfer* 1995, after Larsen & Howell 1986): `G_ij = G^_ij + G^_ij^2
-//!   (l_i + l_j)` with the multipliers `l` from the sparse symmetric system `(diag(sum_j W_ij)
-//!   + W) l = A - G^ 1`, `W_ij = G^_ij^2`, solved by conjugate gradients (a tiny ridge keeps it
-//!   definite when a pattern cannot close exactly, e.g. two plates of unequal size). Entries
-//!   pushed negative are clamped and the solve repeated (up to 5 rounds).
+//!   (l_i + l_j)` with the multipliers `l` from the sparse symmetric system
+//!   `(diag(sum_j W_ij) + W) l = A - G^ 1`, `W_ij = G^_ij^2`, solved by conjugate gradients (a
+//!   tiny ridge keeps it definite when a pattern cannot close exactly, e.g. two plates of
+//!   unequal size). Entries pushed negative are clamped and the solve repeated (up to 5
+//!   rounds).
 //! - `open`: open domains (the rest of each row goes to the environment). Conservative: only
 //!   reciprocity is restored and rows above 1 are scaled down (`G_ij <- G_ij min(1, 1/r_i,
 //!   1/r_j)`); rows below 1 are left as they are. Refused with [`Error::InvalidArgument`],
