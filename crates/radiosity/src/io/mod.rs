@@ -13,6 +13,7 @@
 pub mod factors;
 pub mod glb;
 pub mod image;
+pub mod npz;
 pub mod ply;
 
 pub use self::glb::write_glb;
