@@ -8,7 +8,21 @@
 //! total comes as close to it as the grids allow.
 //!
 //! Elements of one surface share their vertices (for smooth shading); elements of different
-//! surfaces never do. The store is flat arrays (struct of arrays) so millions of elements fit.
+//! surfaces never do, except those of a remeshed region (below). The store is flat arrays
+//! (struct of arrays) so millions of elements fit.
+//!
+//! Triangle soups and n-gons (a 256-gon read as 254 fan triangles, slivers) are not gridded
+//! triangle by triangle: [`remesh`] merges coplanar adjacent surfaces of one object and material
+//! into planar regions and meshes each anew into well-shaped quads and triangles of at most
+//! `max_edge`. Regions that simplify to a convex quad or a triangle get one grid; the elements
+//! of the others are each a surface of their own (no [`Grid`]; they come after every gridded
+//! surface, so [`Mesh::surface_grid`] covers a prefix of the surfaces) and share their
+//! vertices across the region. Surfaces that grids serve well (quads, well-shaped triangles)
+//! are meshed exactly as before. With a target element count, remeshed regions count by
+//! [`remesh::estimate`] during the search for `max_edge`.
+
+pub mod polygon;
+pub mod remesh;
 
 use crate::error::{Error, Result};
 use crate::geometry;
@@ -173,7 +187,8 @@ pub struct Mesh {
     pub surface_material: Vec<MaterialId>,
     /// Surface corner polygons (the unmeshed surfaces).
     pub surface_polys: Vec<Poly>,
-    /// Surface -> how it was subdivided (empty for a mesh built by other means).
+    /// Surface -> how it was subdivided, for the gridded surfaces, which come first (empty for
+    /// a mesh built by other means; shorter than the surfaces when regions were remeshed).
     pub surface_grid: Vec<Grid>,
     /// Materials (copied from the scene).
     pub materials: Vec<Material>,
@@ -211,9 +226,36 @@ impl Mesh {
             objects: scene.objects.clone(),
             ..Default::default()
         };
-        for (s, surf) in scene.surfaces.iter().enumerate() {
+        // Regions the grids would serve badly are remeshed.
+        let mut kept = vec![true; scene.surfaces.len()];
+        let mut gridded: Vec<(ObjectId, MaterialId, Vec<DVec3>)> = Vec::new();
+        let mut free: Vec<(ObjectId, MaterialId, remesh::RegionMesh)> = Vec::new();
+        for region in remesh::regions(scene) {
+            if !remesh::should_remesh(scene, &region, max_edge) {
+                continue;
+            }
+            let Some(rm) = remesh::mesh_region(&region, remesh::RemeshParams::new(max_edge)) else {
+                continue;
+            };
+            for &s in &region.surfaces {
+                kept[s] = false;
+            }
+            let first = &scene.surfaces[region.surfaces[0]];
+            match rm.corners.clone() {
+                Some(c) => gridded.push((first.object, first.material, c)),
+                None => free.push((first.object, first.material, rm)),
+            }
+        }
+        let polys = scene
+            .surfaces
+            .iter()
+            .enumerate()
+            .filter(|(s, _)| kept[*s])
+            .map(|(_, surf)| (surf.object, surf.material, &surf.vertices[..]))
+            .chain(gridded.iter().map(|(o, m, v)| (*o, *m, &v[..])));
+        for (object, material, v) in polys {
+            let s = mesh.surface_elements.len();
             let start = mesh.elements.len() as u32;
-            let v = &surf.vertices;
             if v.len() == 4 {
                 let (nu, nv) = quad_counts(v, max_edge);
                 mesh.push_quad_grid(v, nu, nv, SurfaceId(s as u32));
@@ -223,9 +265,28 @@ impl Mesh {
             }
             mesh.surface_elements
                 .push(start..mesh.elements.len() as u32);
-            mesh.surface_object.push(surf.object);
-            mesh.surface_material.push(surf.material);
+            mesh.surface_object.push(object);
+            mesh.surface_material.push(material);
             mesh.surface_polys.push(Poly::from_slice(v));
+        }
+        // Remeshed regions: one surface per element, vertices shared across the region.
+        for (object, material, rm) in free {
+            let base = mesh.positions.len() as u32;
+            mesh.positions.extend_from_slice(&rm.points);
+            for e in &rm.elements {
+                let s = SurfaceId(mesh.surface_elements.len() as u32);
+                let mut idx = [NO_VERTEX; 4];
+                for (k, &v) in e.iter().enumerate().take(4) {
+                    idx[k] = base + v;
+                }
+                let start = mesh.elements.len() as u32;
+                mesh.push_element(idx, s);
+                mesh.surface_elements.push(start..start + 1);
+                mesh.surface_object.push(object);
+                mesh.surface_material.push(material);
+                let p: Vec<DVec3> = e.iter().map(|&v| rm.points[v as usize]).collect();
+                mesh.surface_polys.push(Poly::from_slice(&p));
+            }
         }
         Ok(mesh)
     }
@@ -402,11 +463,32 @@ fn tri_count(c: &[DVec3], max_edge: f64) -> usize {
     divisions(geometry::longest_edge(c), max_edge)
 }
 
-/// Number of elements a scene gets at a given maximum edge length.
+/// Number of elements a scene gets at a given maximum edge length, counting remeshed regions
+/// by [`remesh::estimate`].
 pub fn element_count(scene: &Scene, max_edge: f64) -> usize {
-    scene
-        .surfaces
+    let regions = remesh::regions(scene);
+    count_with_regions(scene, &regions, max_edge)
+}
+
+fn count_with_regions(scene: &Scene, regions: &[remesh::Region], max_edge: f64) -> usize {
+    regions
         .iter()
+        .map(|r| {
+            if remesh::should_remesh(scene, r, max_edge) {
+                remesh::estimate(r, max_edge).round() as usize
+            } else {
+                element_count_of(r.surfaces.iter().map(|&s| &scene.surfaces[s]), max_edge)
+            }
+        })
+        .sum()
+}
+
+/// Number of elements the grids give these surfaces at a given maximum edge length.
+pub fn element_count_of<'a>(
+    surfaces: impl Iterator<Item = &'a crate::scene::Surface>,
+    max_edge: f64,
+) -> usize {
+    surfaces
         .map(|s| {
             if s.vertices.len() == 4 {
                 let (nu, nv) = quad_counts(&s.vertices, max_edge);
@@ -426,20 +508,22 @@ fn edge_for_count(scene: &Scene, target: usize) -> f64 {
         .iter()
         .map(|s| geometry::longest_edge(&s.vertices))
         .fold(0.0, f64::max);
-    if element_count(scene, longest) >= target {
+    let regions = remesh::regions(scene);
+    let element_count = |l: f64| count_with_regions(scene, &regions, l);
+    if element_count(longest) >= target {
         return longest;
     }
     // count(L) is non-increasing in L: bisect on log L for the smallest L with count <= target.
     let (mut lo, mut hi) = (longest * 1e-6, longest);
     for _ in 0..60 {
         let mid = (lo * hi).sqrt();
-        if element_count(scene, mid) > target {
+        if element_count(mid) > target {
             lo = mid;
         } else {
             hi = mid;
         }
     }
-    let (clo, chi) = (element_count(scene, lo), element_count(scene, hi));
+    let (clo, chi) = (element_count(lo), element_count(hi));
     if clo.abs_diff(target) < chi.abs_diff(target) {
         lo
     } else {

@@ -7,9 +7,11 @@
 //! the emitted radiance L_e (linear RGB, >= 0); emitted radiosity is E = pi * L_e.
 //!
 //! Readers: [`obj`] (Wavefront OBJ + MTL), [`vs3`] (NIST View3D input), [`vtk`] (legacy VTK
-//! polygons) and [`builtin`] (scenes compiled into the binary).
+//! polygons), [`mgf`] (Materials and Geometry Format) and [`builtin`] (scenes compiled into the
+//! binary).
 
 pub mod builtin;
+pub mod mgf;
 pub mod obj;
 pub mod vs3;
 pub mod vtk;
@@ -120,7 +122,8 @@ pub struct Bounds {
 
 impl Scene {
     /// Loads a scene: `name` is a built-in scene name (see [`builtin::NAMES`]) or a path to a
-    /// Wavefront OBJ (`.obj`), View3D (`.vs3`, see [`vs3`]) or legacy VTK (`.vtk`) file.
+    /// Wavefront OBJ (`.obj`), View3D (`.vs3`, see [`vs3`]), legacy VTK (`.vtk`) or MGF
+    /// (`.mgf`, see [`mgf`]) file.
     pub fn load(name: &str) -> Result<Scene> {
         if let Some(scene) = builtin::load(name)? {
             return Ok(scene);
@@ -135,10 +138,11 @@ impl Scene {
                 Some(ext) if ext == "obj" => obj::load(path),
                 Some(ext) if ext == "vs3" => vs3::load(path).map(|v| v.scene),
                 Some(ext) if ext == "vtk" => vtk::load(path),
+                Some(ext) if ext == "mgf" => mgf::load(path),
                 _ => Err(Error::parse(
                     name,
                     0,
-                    "unsupported scene format (supported: .obj, .vs3, .vtk)",
+                    "unsupported scene format (supported: .obj, .vs3, .vtk, .mgf)",
                 )),
             }
         } else {
