@@ -202,7 +202,7 @@ impl<'a> Reader<'a> {
         }
         let mut out = Vec::with_capacity(n);
         if self.binary {
-            let raw = self.bytes(n * size)?;
+            let raw = self.bytes(n.saturating_mul(size))?;
             for c in raw.chunks_exact(size) {
                 let v = match (ty.as_str(), size) {
                     ("char", 1) => c[0] as i8 as f64,
@@ -413,7 +413,7 @@ fn read_attributes_from<'a>(
                     Some(l) if l[0].eq_ignore_ascii_case("LOOKUP_TABLE") => {}
                     _ => (r.pos, r.line, r.key_line) = save,
                 }
-                let values = r.numbers(n * comps, ty)?;
+                let values = r.numbers(n.saturating_mul(comps), ty)?;
                 let integer = !matches!(ty.to_ascii_lowercase().as_str(), "float" | "double");
                 arrays.push(Array::Numbers {
                     name,
@@ -425,23 +425,23 @@ fn read_attributes_from<'a>(
             "COLOR_SCALARS" => {
                 let comps = count(r, &w, 2, "a component count")?;
                 let ty = if r.binary { "unsigned_char" } else { "float" };
-                r.numbers(n * comps, ty)?;
+                r.numbers(n.saturating_mul(comps), ty)?;
             }
             "VECTORS" | "NORMALS" => {
-                r.numbers(n * 3, w.get(2).copied().unwrap_or("float"))?;
+                r.numbers(n.saturating_mul(3), w.get(2).copied().unwrap_or("float"))?;
             }
             "TENSORS" | "TENSORS6" => {
                 let c = if key == "TENSORS" { 9 } else { 6 };
-                r.numbers(n * c, w.get(2).copied().unwrap_or("float"))?;
+                r.numbers(n.saturating_mul(c), w.get(2).copied().unwrap_or("float"))?;
             }
             "TEXTURE_COORDINATES" => {
                 let d = count(r, &w, 2, "a dimension")?;
-                r.numbers(n * d, w.get(3).copied().unwrap_or("float"))?;
+                r.numbers(n.saturating_mul(d), w.get(3).copied().unwrap_or("float"))?;
             }
             "LOOKUP_TABLE" => {
                 let size = count(r, &w, 2, "a size")?;
                 let ty = if r.binary { "unsigned_char" } else { "float" };
-                r.numbers(size * 4, ty)?;
+                r.numbers(size.saturating_mul(4), ty)?;
             }
             "FIELD" => {
                 let k = count(r, &w, 2, "an array count")?;
@@ -458,10 +458,10 @@ fn read_attributes_from<'a>(
                     let ty = a.get(3).copied().unwrap_or("");
                     let name = a[0].to_string();
                     if ty.eq_ignore_ascii_case("string") {
-                        let values = r.strings(comps * tuples)?;
+                        let values = r.strings(comps.saturating_mul(tuples))?;
                         arrays.push(Array::Strings { name, values });
                     } else {
-                        let values = r.numbers(comps * tuples, ty)?;
+                        let values = r.numbers(comps.saturating_mul(tuples), ty)?;
                         let integer =
                             !matches!(ty.to_ascii_lowercase().as_str(), "float" | "double");
                         arrays.push(Array::Numbers {
@@ -532,7 +532,7 @@ pub fn parse(bytes: &[u8], file: &str, stem: &str, options: &VtkOptions) -> Resu
             "POINTS" => {
                 let n = count(&r, &w, 1, "a point count")?;
                 let ty = w.get(2).copied().unwrap_or("float");
-                let v = r.numbers(n * 3, ty)?;
+                let v = r.numbers(n.saturating_mul(3), ty)?;
                 points = v
                     .chunks_exact(3)
                     .map(|c| DVec3::new(c[0], c[1], c[2]))
