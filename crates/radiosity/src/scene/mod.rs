@@ -11,11 +11,12 @@
 //! the emitted radiance L_e (linear RGB, >= 0); emitted radiosity is E = pi * L_e.
 //!
 //! Readers: [`obj`] (Wavefront OBJ + MTL), [`vs3`] (NIST View3D input), [`vtk`] (legacy VTK
-//! polygons), [`gltf`] (glTF 2.0, `.gltf` and `.glb`) and [`builtin`] (scenes compiled into the
-//! binary).
+//! polygons), [`gltf`] (glTF 2.0, `.gltf` and `.glb`), [`mgf`] (Materials and Geometry
+//! Format) and [`builtin`] (scenes compiled into the binary).
 
 pub mod builtin;
 pub mod gltf;
+pub mod mgf;
 pub mod obj;
 pub mod vs3;
 pub mod vtk;
@@ -129,8 +130,8 @@ pub struct Bounds {
 
 impl Scene {
     /// Loads a scene: `name` is a built-in scene name (see [`builtin::NAMES`]) or a path to a
-    /// Wavefront OBJ (`.obj`), View3D (`.vs3`, see [`vs3`]), legacy VTK (`.vtk`) or glTF 2.0
-    /// (`.gltf`, `.glb`, see [`gltf`]) file.
+    /// Wavefront OBJ (`.obj`), View3D (`.vs3`, see [`vs3`]), legacy VTK (`.vtk`), glTF 2.0
+    /// (`.gltf`, `.glb`, see [`gltf`]) or MGF (`.mgf`, see [`mgf`]) file.
     pub fn load(name: &str) -> Result<Scene> {
         if let Some(scene) = builtin::load(name)? {
             return Ok(scene);
@@ -146,10 +147,11 @@ impl Scene {
                 Some(ext) if ext == "vs3" => vs3::load(path).map(|v| v.scene),
                 Some(ext) if ext == "vtk" => vtk::load(path),
                 Some(ext) if ext == "gltf" || ext == "glb" => gltf::load(path),
+                Some(ext) if ext == "mgf" => mgf::load(path),
                 _ => Err(Error::parse(
                     name,
                     0,
-                    "unsupported scene format (supported: .obj, .vs3, .vtk, .gltf, .glb)",
+                    "unsupported scene format (supported: .obj, .vs3, .vtk, .gltf, .glb, .mgf)",
                 )),
             }
         } else {
