@@ -10,6 +10,9 @@
 //! decided by the even-odd rule over every input edge, so the triangles cover exactly the points
 //! that the even-odd rule puts inside. Cost: O(n log n) for n loop vertices.
 
+// `!(x > 0.0)` is meant: it rejects NaN as well, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use crate::geometry;
 use glam::DVec3;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};

@@ -46,6 +46,11 @@
 //! surface of the [`super::Mesh`] with no grid, so the hemicube draws them one by one and the
 //! occluders hold one polygon per element.
 
+// `!(x > 0.0)` is meant: it rejects NaN as well, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The node map is filled with a fallible insert between the lookup and the store.
+#![allow(clippy::map_entry)]
+
 use super::polygon::{self, Frame};
 use crate::geometry;
 use crate::scene::Scene;

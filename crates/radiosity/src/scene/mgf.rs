@@ -40,6 +40,10 @@
 //! files, a scene with no faces, and inputs that would exceed [`Options::max_surfaces`] or
 //! [`Options::max_work`] (arrays can multiply a few lines into billions of faces).
 
+// `!(x > 0.0)` is meant: it rejects NaN as well, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+#![allow(clippy::type_complexity)]
+
 use super::{Material, Object, Scene};
 use crate::error::{Error, Result};
 use crate::ids::{MaterialId, ObjectId};
