@@ -52,16 +52,9 @@ fn furnace_box_with_final_gather_renders_b_over_pi() {
             render::render_with(&mesh, &vis, &b, Some(&dl), &params, &NoProgress).unwrap();
         for p in &img.data {
             for c in p {
-                // Light picks (2 of 6 faces) are unbiased but noisy: only the visiting pass
-                // is exact.
-                let tol = if picks == 0 { 1e-5 } else { 0.5 };
-                assert!((c - 2.0).abs() <= tol, "{shading:?} picks {picks}: {p:?}");
+                // Every emitter visited: exact.
+                assert!((c - 2.0).abs() <= 1e-5, "{shading:?} picks {picks}: {p:?}");
             }
-        }
-        if picks > 0 {
-            let mean: f64 =
-                img.data.iter().map(|p| p[0] as f64).sum::<f64>() / img.data.len() as f64;
-            assert!((mean - 2.0).abs() < 0.02, "{mean}");
         }
     }
 }
