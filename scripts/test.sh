@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Runs every test of the project: Rust unit, integration and doc tests of the workspace.
+# Runs every test of the project: Rust unit, integration and doc tests of the workspace, then
+# the Python package's tests (scripts/test_python.sh: wheel built into a fresh venv).
 # Installs what it needs (Rust from rustup if cargo is missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,3 +11,4 @@ if ! command -v cargo >/dev/null 2>&1; then
 fi
 cargo test --workspace --doc
 cargo test --workspace --all-targets
+bash scripts/test_python.sh

@@ -69,6 +69,10 @@ pub enum Error {
         /// What went wrong.
         message: String,
     },
+    /// The caller's [`crate::progress::Progress`] asked to stop (Ctrl-C in Python); the work
+    /// was abandoned between batches and nothing was written.
+    #[error("cancelled")]
+    Cancelled,
 }
 
 impl Error {

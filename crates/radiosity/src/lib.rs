@@ -44,6 +44,7 @@ pub mod geometry;
 pub mod ids;
 pub mod io;
 pub mod mesh;
+pub mod options;
 pub mod pipeline;
 pub mod progress;
 pub mod render;

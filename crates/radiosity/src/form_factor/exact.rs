@@ -170,6 +170,9 @@ where
         .par_chunks_mut(n)
         .enumerate()
         .for_each_init(Scratch::default, |s, (i, row)| {
+            if progress.cancelled() {
+                return;
+            }
             let ai = area[i];
             for j in i + 1..n {
                 let gij = g(ElementId::from(i), ElementId::from(j), s);
@@ -191,6 +194,7 @@ where
         }
     }
     progress.finish();
+    crate::progress::check(progress)?;
     Ok(m)
 }
 

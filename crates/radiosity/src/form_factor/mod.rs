@@ -10,6 +10,7 @@
 //! - [`adaptive`]: the same with adaptive refinement of partial visibility (`adaptive`).
 //! - [`hemicube`]: Cohen & Greenberg hemicubes (item-buffer rasterisation, culling) (`hemicube`).
 //! - [`shaft`]: shaft culling and stratified shadow rays between two elements.
+//! - [`sparse`]: the matrix as compressed sparse rows above a threshold, row by row.
 //!
 //! Choosing a method by name is one `match` in [`method_by_name`]; [`group_by_object`] turns
 //! element factors into area-weighted object-to-object factors.
@@ -19,6 +20,7 @@ pub mod analytic;
 pub mod exact;
 pub mod hemicube;
 pub mod shaft;
+pub mod sparse;
 
 pub use adaptive::{Adaptive, AdaptiveParams};
 pub use exact::{Exact, ExactParams};
@@ -118,11 +120,15 @@ pub trait FormFactorMethod: Sync {
         progress.start("form factors", n as u64);
         if n > 0 {
             m.data.par_chunks_mut(n).enumerate().for_each(|(i, row)| {
+                if progress.cancelled() {
+                    return;
+                }
                 self.row(ElementId::from(i), row);
                 progress.inc(1);
             });
         }
         progress.finish();
+        crate::progress::check(progress)?;
         Ok(m)
     }
 }
@@ -192,6 +198,9 @@ pub fn group_by_object(
         .fold(
             || (vec![0.0f32; n], vec![0.0f64; k * k]),
             |(mut row, mut acc), i| {
+                if progress.cancelled() {
+                    return (row, acc); // the caller checks `progress.cancelled()`
+                }
                 method.row(ElementId::from(i), &mut row);
                 let a = object_of[i];
                 let ai = mesh.area[i];
@@ -302,6 +311,7 @@ pub fn object_factors_refined(
         &mesh,
         progress,
     );
+    crate::progress::check(progress)?;
     let mut change = f64::INFINITY;
     loop {
         let target = (mesh.len() * 4).max(16);
@@ -318,6 +328,7 @@ pub fn object_factors_refined(
             &mesh,
             progress,
         );
+        crate::progress::check(progress)?;
         change = prev
             .matrix
             .iter()

@@ -192,6 +192,7 @@ pub fn render_with(
         .collect();
     progress.start("render", h as u64);
     for row0 in (0..h).step_by(rows_per_batch) {
+        crate::progress::check(progress)?;
         let rows = rows_per_batch.min(h - row0);
         let n = rows * w * spp;
         dirs.clear();

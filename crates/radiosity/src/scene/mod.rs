@@ -7,8 +7,10 @@
 //! the emitted radiance L_e (linear RGB, >= 0); emitted radiosity is E = pi * L_e.
 //!
 //! Readers: [`obj`] (Wavefront OBJ + MTL), [`vs3`] (NIST View3D input), [`vtk`] (legacy VTK
-//! polygons) and [`builtin`] (scenes compiled into the binary).
+//! polygons) and [`builtin`] (scenes compiled into the binary); [`arrays`] builds a scene from
+//! flat arrays (Python's numpy input).
 
+pub mod arrays;
 pub mod builtin;
 pub mod obj;
 pub mod vs3;

@@ -430,6 +430,7 @@ pub fn solve(
     let mut history = Vec::new();
     progress.start(&format!("solve ({kind})"), params.max_iterations as u64);
     while !solver.converged() && solver.iterations() < params.max_iterations {
+        crate::progress::check(progress)?;
         solver.step()?;
         history.push(solver.residual());
         progress.inc(1);
