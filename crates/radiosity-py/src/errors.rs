@@ -33,10 +33,8 @@ fn raise(py: Python<'_>, class: &str, message: String, attrs: &[(&str, Py<PyAny>
 }
 
 fn obj<'py, T: IntoPyObject<'py>>(py: Python<'py>, v: T) -> Py<PyAny> {
-    match v.into_pyobject(py) {
-        Ok(b) => b.into_any().unbind(),
-        Err(_) => py.None(),
-    }
+    use pyo3::IntoPyObjectExt;
+    v.into_py_any(py).unwrap_or_else(|_| py.None())
 }
 
 /// The Python exception for a core error.

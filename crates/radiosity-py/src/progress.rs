@@ -71,7 +71,7 @@ where
     let callback = callback.filter(|c| !c.is_none());
     let mut pending: Option<PyErr> = None;
     let mut last = (0u64, u64::MAX);
-    let mut report = |py: Python<'_>, pending: &mut Option<PyErr>, last: &mut (u64, u64)| {
+    let report = |pending: &mut Option<PyErr>, last: &mut (u64, u64)| {
         let Some(cb) = callback else { return };
         let (seq, phase, done, total) = tracker.state();
         if seq == 0 || (seq, done) == *last || pending.is_some() {
@@ -113,10 +113,10 @@ where
                     pending = Some(e);
                 }
             }
-            report(py, &mut pending, &mut last);
+            report(&mut pending, &mut last);
         }
     });
-    report(py, &mut pending, &mut last);
+    report(&mut pending, &mut last);
     if let Some(e) = pending {
         return Err(e);
     }

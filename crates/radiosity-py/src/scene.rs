@@ -5,7 +5,7 @@ use crate::errors::{invalid, IntoPy};
 use crate::mesh::PyMesh;
 use crate::progress;
 use glam::{DVec3, Vec3};
-use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::PyArray1;
 use pyo3::prelude::*;
 use radiosity::scene::arrays::Arrays;
 use radiosity::visibility::{Ray, NO_ID};
