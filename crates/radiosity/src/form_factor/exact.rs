@@ -171,6 +171,9 @@ where
         .par_chunks_mut(n)
         .enumerate()
         .for_each_init(Scratch::default, |s, (i, row)| {
+            if progress.cancelled() {
+                return;
+            }
             let ai = area[i];
             for j in i + 1..n {
                 let gij = g(ElementId::from(i), ElementId::from(j), s);
@@ -192,11 +195,13 @@ where
         }
     }
     progress.finish();
+    crate::progress::check(progress)?;
     Ok(m)
 }
 
 /// Fills row `i` from a symmetric pair function G(a, b), a < b (the pair is put in canonical
-/// order, so a row agrees with the matrix to the bit): F_ij = G / A_i.
+/// order, and below the diagonal rounded as [`symmetric_matrix`] rounds it, so a row agrees with
+/// the matrix to the bit): F_ij = G / A_i above the diagonal, F_ji A_j / A_i below it.
 pub(crate) fn symmetric_row<F>(mesh: &Mesh, i: ElementId, out: &mut [f32], g: F)
 where
     F: Fn(ElementId, ElementId, &mut Scratch) -> f64,
@@ -204,9 +209,14 @@ where
     let mut s = Scratch::default();
     let ai = mesh.area[i.index()];
     for (j, f) in out.iter_mut().enumerate() {
+        let aj = mesh.area[j];
         let j = ElementId::from(j);
-        let (a, b) = if i <= j { (i, j) } else { (j, i) };
-        *f = (g(a, b, &mut s) / ai) as f32;
+        *f = if i <= j {
+            (g(i, j, &mut s) / ai) as f32
+        } else {
+            let fji = (g(j, i, &mut s) / aj) as f32;
+            (fji as f64 * aj / ai) as f32
+        };
     }
 }
 

@@ -12,8 +12,10 @@
 //!
 //! Readers: [`obj`] (Wavefront OBJ + MTL), [`vs3`] (NIST View3D input), [`vtk`] (legacy VTK
 //! polygons), [`gltf`] (glTF 2.0, `.gltf` and `.glb`), [`mgf`] (Materials and Geometry
-//! Format) and [`builtin`] (scenes compiled into the binary).
+//! Format) and [`builtin`] (scenes compiled into the binary); [`arrays`] builds a scene from
+//! flat arrays (Python's numpy input).
 
+pub mod arrays;
 pub mod builtin;
 pub mod gltf;
 pub mod mgf;
