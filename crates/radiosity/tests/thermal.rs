@@ -263,8 +263,6 @@ fn shaded_plates() -> Scene {
 }
 
 #[test]
-#[ignore = "known gap: ray discovery loses factors below 1/rays (top plate -238 W sparse vs \
-            -496 W dense); see thermal/sparse.rs"]
 fn sparse_factors_agree_with_dense_ones_on_an_occluded_open_scene() {
     let scene = shaded_plates();
     let c = bc(

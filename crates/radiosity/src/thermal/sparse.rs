@@ -8,7 +8,11 @@
 //!    triangles ([`crate::visibility::Visibility`]). A pair is kept if either end found the
 //!    other. An element j with factor F_ij is missed by both ends with probability about
 //!    `exp(-rays (F_ij + F_ji))`: at the default 1,024 rays, 0.3% for a pair with F = 0.003
-//!    either way.
+//!    either way. Rays find *surfaces* far more reliably than elements: every element pair of
+//!    two (input) surfaces that some ray joined is a candidate too, when its unoccluded
+//!    centroid-to-centroid factor reaches a tenth of `min_factor` (and within `cutoff`). On a
+//!    finely meshed surface most of a row sits in factors below `1 / rays`, which element rays
+//!    alone miss; this finds them.
 //! 2. **Exact kernel.** Each discovered pair gets the `exact` method's symmetric value
 //!    `G = A_i F_ij = A_j F_ji` ([`crate::form_factor::exact`]): the closed-form contour
 //!    integral (or its cubature where the pair is well separated) times the kernel-weighted
@@ -31,18 +35,16 @@
 //! rays for a partly hidden pair), `min_factor` (1e-6), `cutoff` (none), `seed` (0),
 //! `occlusion` (true). Cost: `n rays` closest-hit queries, then one exact evaluation per
 //! discovered pair; memory 16 bytes per stored factor plus 8 per discovered pair while they
-//! are sorted. Limits: factors smaller than about `1 / rays` can be missed (their energy then
+//! are sorted. Limits: factors between surfaces that no ray joined can be missed (their energy then
 //! counts as leaving to the environment; the statistics report the mean missed row sum as
 //! `ray_row_sum - row_sum`); pairs whose visibility is sampled carry its noise.
 //!
-//! **Known gap (measured):** on fine meshes most of a row's mass sits in factors below
-//! `1 / rays`, and discovery loses much of it. Two 1 m plates 1 m apart with a cube between
-//! them, 700 elements (`tests/thermal.rs`, `sparse_factors_agree_with_dense_ones_...`, at
-//! present `#[ignore]`d): the top plate's net power came out -238 W with sparse factors
-//! against -496 W with the dense `exact` matrix, the lost exchange going to the environment.
-//! The fix is discovery by surface pairs (rays or shafts between the unmeshed surfaces, then
-//! every element pair of each visible surface pair, bounded by `min_factor` and `cutoff`),
-//! not yet written.
+//! **Measured** (`tests/thermal.rs`, `sparse_factors_agree_with_dense_ones_...`): two 1 m
+//! plates 1 m apart with a cube between them, 700 elements. Element discovery alone lost most
+//! of the exchange (the top plate's net power -238 W sparse against -496 W with the dense
+//! `exact` matrix); with the surface pairs the test asserts agreement within 1% of the
+//! bottom plate's power. The cost is the element pairs of every surface pair seen (bounded by
+//! `min_factor` and `cutoff`): for meshes of a few large surfaces, close to the dense count.
 //!
 //! The CSR is written in scipy's `.npz` layout ([`Csr::write_npz`]): `data` (f64), `indices`
 //! and `indptr` (int32, or int64 past 2^31 entries), `shape` (int64), `format` (`b"csr"`):
@@ -277,6 +279,11 @@ impl Factors for Csr {
     }
 }
 
+/// An element pair of two surfaces that see each other is evaluated when its unoccluded
+/// centroid-to-centroid factor is at least this times `min_factor` (the centroid kernel is rough
+/// for near pairs, which it overestimates, and for pairs of large elements).
+const EXPAND_MARGIN: f64 = 0.1;
+
 /// Parameters of [`sparse_factors`] (see the module header).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SparseParams {
@@ -314,8 +321,10 @@ pub struct SparseStats {
     pub elements: usize,
     /// Discovery rays cast.
     pub rays: u64,
-    /// Distinct pairs found by the rays.
+    /// Distinct pairs to evaluate: found by the rays or from surface pairs.
     pub pairs_found: usize,
+    /// Element pairs proposed by the surface pairs the rays found (before merging).
+    pub pairs_from_surfaces: usize,
     /// Pairs skipped by the distance cut-off.
     pub pairs_cut: usize,
     /// Pairs dropped by the minimum factor (or with a zero factor).
@@ -407,7 +416,51 @@ pub fn sparse_factors(
                 .map(move |&j| (i.min(j as usize) as u32, i.max(j as usize) as u32))
         })
         .collect();
+    // Surface pairs: every element pair of two surfaces some ray joined, where the unoccluded
+    // centroid kernel can reach `min_factor` (see the module header).
+    let mut surface_pairs: Vec<(u32, u32)> = found
+        .iter()
+        .enumerate()
+        .flat_map(|(i, (hits, _))| {
+            let si = mesh.surface[i].0;
+            hits.iter().filter_map(move |&j| {
+                let sj = mesh.surface[j as usize].0;
+                (si != sj).then_some((si.min(sj), si.max(sj)))
+            })
+        })
+        .collect();
     drop(found);
+    surface_pairs.par_sort_unstable();
+    surface_pairs.dedup();
+    let floor = EXPAND_MARGIN * params.min_factor;
+    let cut2 = params.cutoff.map(|c| c * c);
+    let expanded: Vec<(u32, u32)> = surface_pairs
+        .par_iter()
+        .flat_map_iter(|&(s, t)| {
+            let (rs, rt) = (
+                mesh.surface_elements[s as usize].clone(),
+                mesh.surface_elements[t as usize].clone(),
+            );
+            rs.flat_map(move |a| rt.clone().map(move |b| (a, b)))
+                .filter(|&(a, b)| {
+                    let (ia, ib) = (a as usize, b as usize);
+                    let d = mesh.centroid[ib] - mesh.centroid[ia];
+                    let r2 = d.length_squared();
+                    if cut2.is_some_and(|c2| r2 > c2) {
+                        return false;
+                    }
+                    let c = mesh.normal[ia].dot(d) * -mesh.normal[ib].dot(d);
+                    if c <= 0.0 {
+                        return false;
+                    }
+                    let k = c / (std::f64::consts::PI * r2 * r2);
+                    k * mesh.area[ia].max(mesh.area[ib]) >= floor
+                })
+                .map(|(a, b)| (a.min(b), a.max(b)))
+        })
+        .collect();
+    let pairs_expanded = expanded.len();
+    pairs.extend(expanded);
     pairs.par_sort_unstable();
     pairs.dedup();
     let pairs_found = pairs.len();
@@ -423,7 +476,6 @@ pub fn sparse_factors(
         None
     };
     progress.start("thermal: exact factors", pairs.len() as u64);
-    let cut2 = params.cutoff.map(|c| c * c);
     let values: Vec<(u32, u32, f64, u8)> = pairs
         .par_chunks(4096)
         .flat_map_iter(|chunk| {
@@ -481,6 +533,7 @@ pub fn sparse_factors(
         elements: n,
         rays: n as u64 * params.rays as u64,
         pairs_found,
+        pairs_from_surfaces: pairs_expanded,
         pairs_cut,
         pairs_dropped,
         pairs_kept,
