@@ -176,15 +176,17 @@ class Solution:
 
 def solve(
     target: Union[Scene, Mesh],
-    solver: str = "gauss-seidel",
-    form_factors: str = "exact",
+    solver: str = "auto",
+    form_factors: Optional[str] = None,
     quality: str = "default",
     elements: Optional[int] = None,
     max_edge: Optional[float] = None,
     tolerance: Optional[float] = None,
+    rays: Optional[int] = None,
+    sampler: str = "sobol",
     max_iterations: int = 1000,
     overrelaxation: Optional[float] = None,
-    rays: Optional[int] = None,
+    visibility_rays: Optional[int] = None,
     hemicube_res: int = 128,
     hemicube_jitter: bool = False,
     hemicube_raster: str = "auto",
@@ -194,7 +196,12 @@ def solve(
 ) -> Solution:
     """Solves the radiosity equation, as ``radiosity solve`` does with the same options: a
     Scene is meshed by the quality preset (or ``elements`` / ``max_edge``), a Mesh is solved
-    as it is. ``indirect`` keeps the indirect irradiance for ``render(direct="pixel")``."""
+    as it is. ``solver="auto"`` picks exact form factors with Gauss-Seidel on small meshes and
+    Monte Carlo gathering on large ones (``stats["solver"]`` says which); the Monte Carlo
+    solvers (``mc-shooting``, ``mc-gathering``) take ``tolerance`` as the relative RMS error
+    wanted, or a fixed ``rays`` total, and a ``sampler``; ``visibility_rays`` is the exact
+    factors' samples per element side. ``indirect`` keeps the indirect irradiance for
+    ``render(direct="pixel")``."""
 
 def view_factors(
     target: Union[Scene, Mesh],

@@ -63,7 +63,7 @@ def test_render_and_image_names(cornell: rs.Scene, tmp_path: Path) -> None:
     with pytest.raises(rs.UnknownNameError, match="direct light"):
         sol.render(8, 8, direct="both")
     img = np.zeros((4, 4, 3))
-    with pytest.raises(rs.UnknownNameError, match="tonemap"):
+    with pytest.raises(rs.UnknownNameError, match="tone map 'filmic'"):
         rs.save_image(img, tmp_path / "x.png", tonemap="filmic")
     with pytest.raises(rs.Error, match="png, exr, hdr, pfm"):
         rs.save_image(img, tmp_path / "x.bmp")
@@ -89,7 +89,7 @@ def test_bad_arguments_are_value_errors(cornell: rs.Scene) -> None:
     with pytest.raises(ValueError, match="max edge must be a positive length"):
         cornell.mesh(max_edge=-1.0)
     with pytest.raises(ValueError, match="rays must be at least 1"):
-        rs.solve(cornell, rays=0)
+        rs.solve(cornell, visibility_rays=0)
     with pytest.raises(ValueError, match="target: expected a Scene or a Mesh"):
         rs.solve("cornell")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="fov"):

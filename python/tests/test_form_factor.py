@@ -88,10 +88,10 @@ def test_sparse_and_dense_agree(cornell: rs.Scene, method: str) -> None:
 
 def test_element_factors_equal_the_cli(cli: Callable[..., None], tmp_path: Path) -> None:
     out = tmp_path / "F.npy"
-    cli("view-factors", "cornell", "--group-by", "element", "--max-edge", "0.2", "-q", "-o",
+    cli("view-factors", "cornell", "--group-by", "element", "--max-edge", "200", "-q", "-o",
         str(out))
     want = np.load(out)
-    got = rs.view_factors(rs.load("cornell"), group_by="element", max_edge=0.2)
+    got = rs.view_factors(rs.load("cornell"), group_by="element", max_edge=200.0)
     assert got.shape == want.shape
     np.testing.assert_array_equal(got, want)
 

@@ -53,7 +53,7 @@ def test_progress_callback_sees_the_phases(cornell: rs.Scene) -> None:
 
 def test_ctrl_c_interrupts_and_leaves_a_usable_state(cornell: rs.Scene) -> None:
     seen: list[tuple[str, int, int]] = []
-    sent = []
+    sent: list[bool] = []
 
     def progress(phase: str, done: int, total: int) -> None:
         seen.append((phase, done, total))
@@ -81,9 +81,14 @@ def test_ctrl_c_from_another_thread_interrupts_view_factors(cornell: rs.Scene) -
     t = threading.Thread(target=interrupt)
     t.start()
     done: list[int] = []
+
+    def progress(phase: str, d: int, n: int) -> None:
+        started.set()
+        done.append(d)
+
     try:
         with pytest.raises(KeyboardInterrupt):
-            rs.view_factors(mesh, progress=lambda p, d, n: (started.set(), done.append(d)))
+            rs.view_factors(mesh, progress=progress)
     finally:
         started.set()
         t.join()

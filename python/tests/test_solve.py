@@ -33,6 +33,27 @@ def test_furnace(solver: str) -> None:
     assert sol.b.shape == (len(sol.mesh), 3) and sol.b.flags.owndata
 
 
+@pytest.mark.parametrize("solver", ["mc-shooting", "mc-gathering"])
+def test_monte_carlo_furnace_is_within_its_estimated_error(solver: str) -> None:
+    p, faces, names = box_arrays()
+    scene = rs.Scene.from_arrays(p, faces, rho=0.5, emission=1.0, objects=names)
+    sol = rs.solve(scene, solver=solver, max_edge=0.2, tolerance=0.02)
+    want = math.pi / 0.5
+    err = float(np.sqrt(np.mean((sol.b - want) ** 2)) / want)  # equal areas
+    st = sol.stats
+    assert st["solver"] == solver and st["rays"] > 0 and st["rays_per_second"] > 0
+    assert st["estimated_relative_error"] <= 0.02
+    assert err <= st["estimated_relative_error"], (err, st["estimated_relative_error"])
+
+
+def test_auto_solver_says_what_it_chose(cornell: rs.Scene) -> None:
+    small = rs.solve(cornell, quality="preview")
+    assert small.stats["auto_solver"] and small.stats["solver"] == "gauss-seidel"
+    big = rs.solve(cornell, elements=8000, tolerance=0.1)
+    assert big.stats["auto_solver"] and big.stats["solver"] == "mc-gathering"
+    assert big.stats["estimated_relative_error"] <= 0.1
+
+
 def test_coloured_furnace_channels_are_independent() -> None:
     p, faces, names = box_arrays(2.0)
     rho = np.array([0.2, 0.5, 0.8])
@@ -69,8 +90,12 @@ def test_history_and_stats() -> None:
         (["--solver", "southwell", "--tolerance", "1e-5"], {"solver": "southwell", "tolerance": 1e-5}),
         (["--form-factors", "hemicube", "--hemicube-res", "64", "--elements", "600"],
          {"form_factors": "hemicube", "hemicube_res": 64, "elements": 600}),
-        (["--rays", "3", "--seed", "5", "--solver", "direct"],
-         {"rays": 3, "seed": 5, "solver": "direct"}),
+        (["--visibility-rays", "3", "--seed", "5", "--solver", "direct"],
+         {"visibility_rays": 3, "seed": 5, "solver": "direct"}),
+        (["--solver", "mc-gathering", "--tolerance", "0.05", "--elements", "2000"],
+         {"solver": "mc-gathering", "tolerance": 0.05, "elements": 2000}),
+        (["--solver", "mc-shooting", "--rays", "200000", "--sampler", "random", "--seed", "3"],
+         {"solver": "mc-shooting", "rays": 200000, "sampler": "random", "seed": 3}),
     ],
 )
 def test_per_object_radiosity_equals_the_cli(
@@ -87,7 +112,9 @@ def test_per_object_radiosity_equals_the_cli(
     b = np.array([e["radiosity"] for e in want["elements"]])
     np.testing.assert_array_equal(sol.b, b)
     assert sol.iterations == want["stats"]["iterations"]
-    assert sol.history == want["stats"]["residual_history"]
+    # JSON has no infinity: the CLI writes a Monte Carlo solver's first (unknown) error as null.
+    hist = [math.inf if x is None else x for x in want["stats"]["residual_history"]]
+    assert sol.history == hist
 
 
 def test_solving_a_mesh_equals_solving_the_scene(cornell: rs.Scene) -> None:

@@ -6,10 +6,9 @@ use glam::DVec3;
 use radiosity::form_factor::hemicube::Raster;
 use radiosity::form_factor::METHOD_NAMES;
 use radiosity::io::{self, Display, Tonemap};
+use radiosity::options::SolveRequest;
 use radiosity::pipeline::{self, Quality, SolveOptions, Timings};
 use radiosity::render::{self, RenderParams, Shading};
-use radiosity::sampling::Sampler;
-use radiosity::solve::SolverKind;
 use radiosity::{Camera, Error, MeshParams, Result, Scene};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -94,57 +93,30 @@ impl SolveArgs {
         Quality::from_name(&self.quality)
     }
 
+    /// The options, built by the core's named options (as Python's are).
     fn options(&self) -> Result<SolveOptions> {
-        let q = self.quality()?;
-        let mut o = SolveOptions::for_quality(q);
-        if let Some(l) = self.max_edge {
-            o.mesh = MeshParams::MaxEdge(l);
-        } else if let Some(n) = self.elements {
-            o.mesh = MeshParams::Elements(n);
+        let mesh = match (self.max_edge, self.elements) {
+            (Some(l), _) => Some(MeshParams::MaxEdge(l)),
+            (None, Some(n)) => Some(MeshParams::Elements(n)),
+            (None, None) => None,
+        };
+        SolveRequest {
+            quality: self.quality.clone(),
+            solver: self.solver.clone(),
+            form_factors: self.form_factors.clone(),
+            mesh,
+            tolerance: self.tolerance,
+            rays: self.rays,
+            sampler: self.sampler.clone(),
+            max_iterations: self.max_iterations,
+            overrelaxation: self.overrelaxation,
+            visibility_rays: self.visibility_rays,
+            hemicube_res: self.hemicube_res,
+            hemicube_jitter: self.hemicube_jitter,
+            hemicube_raster: self.hemicube_raster.name().into(),
+            seed: self.seed,
         }
-        if let Some(m) = &self.form_factors {
-            o.method = m.clone();
-        }
-        if self.solver.trim().eq_ignore_ascii_case("auto") {
-            // An explicit form-factor method means a form-factor solver.
-            o.auto_solver = self.form_factors.is_none();
-        } else {
-            o.solver = self.solver.parse::<SolverKind>()?;
-        }
-        if let Some(t) = self.tolerance {
-            o.solve.tolerance = t;
-            o.monte_carlo.tolerance = t;
-        }
-        o.monte_carlo.rays = self.rays;
-        o.monte_carlo.sampler = Sampler::from_name(&self.sampler)?;
-        o.monte_carlo.seed = self.seed;
-        if self.rays.is_some() && !o.solver.is_monte_carlo() && !o.auto_solver {
-            return Err(Error::InvalidArgument(format!(
-                "--rays is the ray budget of the Monte Carlo solvers, not of {}; use \
-                 --visibility-rays for the samples per element side of exact form factors",
-                o.solver
-            )));
-        }
-        o.solve.max_iterations = self.max_iterations;
-        o.solve.overrelaxation = self.overrelaxation.unwrap_or(match o.solver {
-            SolverKind::Southwell => radiosity::solve::southwell::DEFAULT_OVERRELAXATION,
-            _ => 1.0,
-        });
-        if let Some(r) = self.visibility_rays {
-            if r == 0 {
-                return Err(Error::InvalidArgument(
-                    "--visibility-rays must be at least 1".into(),
-                ));
-            }
-            o.settings.exact.rays_per_side = r;
-            o.settings.adaptive.rays_per_side = r;
-        }
-        o.settings.exact.seed = self.seed;
-        o.settings.adaptive.seed = self.seed;
-        o.settings.hemicube.res = self.hemicube_res;
-        o.settings.hemicube.jitter = self.hemicube_jitter.then_some(self.seed);
-        o.settings.hemicube.raster = self.hemicube_raster.into();
-        Ok(o)
+        .options()
     }
 }
 
@@ -219,6 +191,7 @@ fn stats_json(run: &Run, timings: &Timings, extra: serde_json::Value) -> serde_j
         "residual": s.solution.residual,
         "converged": s.solution.converged,
         "residual_history": s.solution.history,
+        "auto_solver": s.auto,
     });
     if let (Some(obj), Some(mc)) = (v.as_object_mut(), &s.monte_carlo) {
         obj.insert(
@@ -581,6 +554,17 @@ pub enum HemicubeRaster {
     Surfaces,
     /// Every element as its own polygon.
     Elements,
+}
+
+impl HemicubeRaster {
+    /// The core's name ([`radiosity::options::RASTER_NAMES`]).
+    pub fn name(self) -> &'static str {
+        match self {
+            HemicubeRaster::Auto => "auto",
+            HemicubeRaster::Surfaces => "surfaces",
+            HemicubeRaster::Elements => "elements",
+        }
+    }
 }
 
 impl From<HemicubeRaster> for Raster {

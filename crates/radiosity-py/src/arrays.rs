@@ -87,7 +87,9 @@ fn contiguous<'py>(ob: &Bound<'py, PyAny>, dtype: &str, name: &str) -> PyResult<
     let dt = np.getattr(dtype)?;
     let kwargs = pyo3::types::PyDict::new(py);
     kwargs.set_item("dtype", dt)?;
-    np.getattr("ascontiguousarray")?
+    // `asarray(order="C")`, not `ascontiguousarray`: the latter makes a number a (1,) array.
+    kwargs.set_item("order", "C")?;
+    np.getattr("asarray")?
         .call((ob,), Some(&kwargs))
         .map_err(|e| invalid(py, format!("{name}: not an array of numbers ({e})")))
 }

@@ -1,7 +1,7 @@
 //! Long calls: the core works on a scoped worker thread while the calling thread waits without
 //! the GIL (other Python threads run), waking every [`POLL`] to check for Ctrl-C and to report
 //! progress to the optional callback `progress(phase, done, total)`, always on the calling
-//! thread.
+//! thread. Every phase's end is reported with its final counts, however short the phase.
 //!
 //! On Ctrl-C (or an exception raised by the callback) the [`Tracker`] reports itself cancelled;
 //! the core stops between batches (a form-factor row, a solver step, a batch of image rows)
@@ -28,6 +28,9 @@ pub struct Tracker {
     total: AtomicU64,
     done: AtomicU64,
     cancel: AtomicBool,
+    /// Phases that finished since the last report, with their final counts: polling alone
+    /// would miss the end of a phase that finishes between two wake-ups.
+    finished: Mutex<Vec<(String, u64, u64)>>,
 }
 
 impl Progress for Tracker {
@@ -42,6 +45,17 @@ impl Progress for Tracker {
 
     fn inc(&self, n: u64) {
         self.done.fetch_add(n, Ordering::Relaxed);
+    }
+
+    fn finish(&self) {
+        let phase = self.phase.lock().map(|p| p.clone()).unwrap_or_default();
+        let (done, total) = (
+            self.done.load(Ordering::Relaxed),
+            self.total.load(Ordering::Relaxed),
+        );
+        if let Ok(mut f) = self.finished.lock() {
+            f.push((phase, done, total));
+        }
     }
 
     fn cancelled(&self) -> bool {
@@ -73,6 +87,20 @@ where
     let mut last = (0u64, u64::MAX);
     let report = |pending: &mut Option<PyErr>, last: &mut (u64, u64)| {
         let Some(cb) = callback else { return };
+        let ended = tracker
+            .finished
+            .lock()
+            .map(|mut f| std::mem::take(&mut *f))
+            .unwrap_or_default();
+        for (phase, done, total) in ended {
+            if pending.is_some() {
+                return;
+            }
+            if let Err(e) = cb.call1((phase, done, total)) {
+                tracker.cancel.store(true, Ordering::Relaxed);
+                *pending = Some(e);
+            }
+        }
         let (seq, phase, done, total) = tracker.state();
         if seq == 0 || (seq, done) == *last || pending.is_some() {
             return;

@@ -35,6 +35,8 @@ pub struct PySolution {
     timings: Timings,
     shadow_rays: u64,
     stored_matrix: bool,
+    monte_carlo: Option<pipeline::McStats>,
+    auto: bool,
     total_s: f64,
     quality: Quality,
     seed: u64,
@@ -45,23 +47,25 @@ pub struct PySolution {
 /// Solves (see `radiosity.solve`): a Scene is meshed by the quality preset (or `elements` /
 /// `max_edge`); a Mesh is solved as it is.
 #[pyfunction]
-#[pyo3(signature = (target, solver = "gauss-seidel".to_string(), form_factors = "exact".to_string(),
+#[pyo3(signature = (target, solver = "auto".to_string(), form_factors = None,
     quality = "default".to_string(), elements = None, max_edge = None, tolerance = None,
-    max_iterations = 1000, overrelaxation = None, rays = None, hemicube_res = 128,
-    hemicube_jitter = false, hemicube_raster = "auto".to_string(), seed = 0, indirect = true,
-    progress = None))]
+    rays = None, sampler = "sobol".to_string(), max_iterations = 1000, overrelaxation = None,
+    visibility_rays = None, hemicube_res = 128, hemicube_jitter = false,
+    hemicube_raster = "auto".to_string(), seed = 0, indirect = true, progress = None))]
 pub fn solve<'py>(
     py: Python<'py>,
     target: &Bound<'py, PyAny>,
     solver: String,
-    form_factors: String,
+    form_factors: Option<String>,
     quality: String,
     elements: Option<usize>,
     max_edge: Option<f64>,
     tolerance: Option<f64>,
+    rays: Option<u64>,
+    sampler: String,
     max_iterations: usize,
     overrelaxation: Option<f64>,
-    rays: Option<usize>,
+    visibility_rays: Option<usize>,
     hemicube_res: usize,
     hemicube_jitter: bool,
     hemicube_raster: String,
@@ -76,9 +80,11 @@ pub fn solve<'py>(
         form_factors,
         mesh: mesh_params(py, elements, max_edge)?,
         tolerance,
+        rays,
+        sampler,
         max_iterations,
         overrelaxation,
-        rays,
+        visibility_rays,
         hemicube_res,
         hemicube_jitter,
         hemicube_raster,
@@ -121,6 +127,8 @@ pub fn solve<'py>(
         timings: solved.timings,
         shadow_rays: solved.shadow_rays,
         stored_matrix: solved.stored_matrix,
+        monte_carlo: solved.monte_carlo,
+        auto: solved.auto,
         total_s: start.elapsed().as_secs_f64(),
         quality: q,
         seed,
@@ -250,6 +258,14 @@ impl PySolution {
         d.set_item("residual", self.solution.residual)?;
         d.set_item("converged", self.solution.converged)?;
         d.set_item("residual_history", self.solution.history.clone())?;
+        d.set_item("auto_solver", self.auto)?;
+        if let Some(mc) = &self.monte_carlo {
+            d.set_item("estimated_relative_error", mc.estimated_relative_error)?;
+            d.set_item("rays", mc.rays)?;
+            d.set_item("rays_per_second", mc.rays_per_second)?;
+            d.set_item("batches", mc.batches)?;
+            d.set_item("sampler", mc.sampler)?;
+        }
         Ok(d)
     }
 

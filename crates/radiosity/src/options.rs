@@ -2,10 +2,12 @@
 //! settings in one place, so both front ends give the same numbers for the same words.
 //!
 //! - [`SolveRequest`]: `solve`/`render`/`export` options (quality preset, solver and form-factor
-//!   names, mesh, tolerance, rays, seed, hemicube settings) -> [`SolveOptions`]. Defaults are the
-//!   CLI's: quality `default`, solver `gauss-seidel`, form factors `exact`, 1,000 steps, seed 0,
-//!   hemicube 128 pixels, raster `auto`; tolerance and rays from the preset; overrelaxation
-//!   1.15 for `southwell` ([`crate::solve::southwell::DEFAULT_OVERRELAXATION`]), else 1.
+//!   names, mesh, tolerance, Monte Carlo rays and sampler, visibility rays, seed, hemicube
+//!   settings) -> [`SolveOptions`]. The CLI and Python both build their options here. Defaults:
+//!   quality `default`, solver `auto`, form factors the preset's, sampler `sobol`, 1,000
+//!   steps, seed 0, hemicube 128 pixels, raster `auto`; tolerance and visibility rays from the
+//!   preset; overrelaxation 1.15 for `southwell`
+//!   ([`crate::solve::southwell::DEFAULT_OVERRELAXATION`]), else 1.
 //! - [`FactorRequest`]: `view-factors` options -> [`MethodSettings`]. Defaults: 3 rays per
 //!   element side, seed 0, occlusion on, hemicube 128 pixels, raster `auto`.
 //! - [`raster_by_name`], [`RASTER_NAMES`]: the hemicube's `auto | surfaces | elements`.
@@ -19,6 +21,7 @@ use crate::form_factor::hemicube::Raster;
 use crate::form_factor::{MethodSettings, METHOD_NAMES};
 use crate::mesh::MeshParams;
 use crate::pipeline::{Quality, SolveOptions};
+use crate::sampling::Sampler;
 use crate::scene::{Bounds, Camera};
 use crate::solve::SolverKind;
 
@@ -52,25 +55,33 @@ pub fn check_method(name: &str) -> Result<()> {
     }
 }
 
-/// The options of a solve, by name, with the CLI's defaults.
+/// The options of a solve, by name, with the CLI's defaults (the CLI's `solve`/`render`/
+/// `export` flags and Python's `radiosity.solve` keywords are these fields).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SolveRequest {
     /// Quality preset (`preview`, `default`, `high`).
     pub quality: String,
-    /// Solver name ([`SolverKind::names`]).
+    /// Solver name ([`SolverKind::names`]) or `auto`: exact form factors with Gauss-Seidel on
+    /// small meshes, Monte Carlo on large ones ([`crate::pipeline::auto_choice`]).
     pub solver: String,
-    /// Form-factor method name ([`METHOD_NAMES`]).
-    pub form_factors: String,
+    /// Form-factor method name ([`METHOD_NAMES`]); `None`: the preset's. Given with `auto`,
+    /// it means a form-factor solver.
+    pub form_factors: Option<String>,
     /// Mesh size; `None`: the preset's.
     pub mesh: Option<MeshParams>,
-    /// Solver tolerance; `None`: the preset's.
+    /// Solver tolerance (Monte Carlo: the relative RMS error wanted); `None`: the preset's.
     pub tolerance: Option<f64>,
+    /// Monte Carlo solvers: a fixed total of rays instead of a tolerance.
+    pub rays: Option<u64>,
+    /// Monte Carlo sampler name (`sobol`, `random`).
+    pub sampler: String,
     /// Most solver steps.
     pub max_iterations: usize,
     /// Overrelaxation factor; `None`: 1.15 for southwell, 1 for the others.
     pub overrelaxation: Option<f64>,
-    /// Visibility samples per element side; `None`: the preset's.
-    pub rays: Option<usize>,
+    /// Exact and adaptive form factors: visibility samples per element side; `None`: the
+    /// preset's.
+    pub visibility_rays: Option<usize>,
     /// Hemicube resolution.
     pub hemicube_res: usize,
     /// Rotate each hemicube by a pseudo-random angle from `seed`.
@@ -85,13 +96,15 @@ impl Default for SolveRequest {
     fn default() -> Self {
         SolveRequest {
             quality: "default".into(),
-            solver: "gauss-seidel".into(),
-            form_factors: "exact".into(),
+            solver: "auto".into(),
+            form_factors: None,
             mesh: None,
             tolerance: None,
+            rays: None,
+            sampler: "sobol".into(),
             max_iterations: 1000,
             overrelaxation: None,
-            rays: None,
+            visibility_rays: None,
             hemicube_res: 128,
             hemicube_jitter: false,
             hemicube_raster: "auto".into(),
@@ -112,20 +125,40 @@ impl SolveRequest {
         if let Some(m) = self.mesh {
             o.mesh = m;
         }
-        check_method(&self.form_factors)?;
-        o.method = self.form_factors.clone();
-        o.solver = self.solver.parse::<SolverKind>()?;
+        if let Some(m) = &self.form_factors {
+            check_method(m)?;
+            o.method = m.clone();
+        }
+        if self.solver.trim().eq_ignore_ascii_case("auto") {
+            // An explicit form-factor method means a form-factor solver.
+            o.auto_solver = self.form_factors.is_none();
+        } else {
+            o.solver = self.solver.parse::<SolverKind>()?;
+        }
         if let Some(t) = self.tolerance {
             o.solve.tolerance = t;
+            o.monte_carlo.tolerance = t;
+        }
+        o.monte_carlo.rays = self.rays;
+        o.monte_carlo.sampler = Sampler::from_name(&self.sampler)?;
+        o.monte_carlo.seed = self.seed;
+        if self.rays.is_some() && !o.solver.is_monte_carlo() && !o.auto_solver {
+            return Err(Error::InvalidArgument(format!(
+                "--rays is the ray budget of the Monte Carlo solvers, not of {}; use \
+                 --visibility-rays for the samples per element side of exact form factors",
+                o.solver
+            )));
         }
         o.solve.max_iterations = self.max_iterations;
         o.solve.overrelaxation = self.overrelaxation.unwrap_or(match o.solver {
             SolverKind::Southwell => crate::solve::southwell::DEFAULT_OVERRELAXATION,
             _ => 1.0,
         });
-        if let Some(r) = self.rays {
+        if let Some(r) = self.visibility_rays {
             if r == 0 {
-                return Err(Error::InvalidArgument("rays must be at least 1".into()));
+                return Err(Error::InvalidArgument(
+                    "--visibility-rays must be at least 1".into(),
+                ));
             }
             o.settings.exact.rays_per_side = r;
             o.settings.adaptive.rays_per_side = r;
@@ -210,10 +243,12 @@ mod tests {
 
     #[test]
     fn defaults_are_the_presets() {
-        let o = SolveRequest::default().options().unwrap();
-        assert_eq!(o, SolveOptions::for_quality(Quality::Default));
+        let mut want = SolveOptions::for_quality(Quality::Default);
+        want.auto_solver = true;
+        assert_eq!(SolveRequest::default().options().unwrap(), want);
         let r = SolveRequest {
             quality: "preview".into(),
+            solver: "gauss-seidel".into(),
             ..Default::default()
         };
         assert_eq!(
@@ -226,10 +261,10 @@ mod tests {
     fn overrides_reach_the_options() {
         let r = SolveRequest {
             solver: "southwell".into(),
-            form_factors: "hemicube".into(),
+            form_factors: Some("hemicube".into()),
             mesh: Some(MeshParams::MaxEdge(0.1)),
             tolerance: Some(1e-3),
-            rays: Some(5),
+            visibility_rays: Some(5),
             hemicube_jitter: true,
             hemicube_raster: "elements".into(),
             seed: 7,
@@ -259,7 +294,7 @@ mod tests {
         });
         assert!(e.contains("gauss-seidel") && e.contains("newton"), "{e}");
         let e = bad(SolveRequest {
-            form_factors: "raytrace".into(),
+            form_factors: Some("raytrace".into()),
             ..Default::default()
         });
         assert!(e.contains("exact, adaptive, hemicube"), "{e}");
@@ -274,17 +309,56 @@ mod tests {
         });
         assert!(e.contains("auto, surfaces, elements"), "{e}");
         assert!(SolveRequest {
-            rays: Some(0),
+            visibility_rays: Some(0),
             ..Default::default()
         }
         .options()
         .is_err());
+        let e = bad(SolveRequest {
+            solver: "gauss-seidel".into(),
+            rays: Some(1000),
+            ..Default::default()
+        });
+        assert!(e.contains("--visibility-rays"), "{e}");
+        let e = bad(SolveRequest {
+            sampler: "halton".into(),
+            ..Default::default()
+        });
+        assert!(e.contains("sobol"), "{e}");
         assert!(FactorRequest {
             rays: 0,
             ..Default::default()
         }
         .settings()
         .is_err());
+    }
+
+    #[test]
+    fn monte_carlo_options_reach_the_solver() {
+        let o = SolveRequest {
+            solver: "mc-gathering".into(),
+            tolerance: Some(0.03),
+            rays: Some(123_456),
+            sampler: "random".into(),
+            seed: 9,
+            ..Default::default()
+        }
+        .options()
+        .unwrap();
+        assert_eq!(o.solver, SolverKind::McGathering);
+        assert!(!o.auto_solver);
+        assert_eq!(o.monte_carlo.tolerance, 0.03);
+        assert_eq!(o.monte_carlo.rays, Some(123_456));
+        assert_eq!(o.monte_carlo.sampler, Sampler::Random);
+        assert_eq!(o.monte_carlo.seed, 9);
+        // A form-factor method with `auto` means a form-factor solver.
+        let o = SolveRequest {
+            form_factors: Some("hemicube".into()),
+            ..Default::default()
+        }
+        .options()
+        .unwrap();
+        assert!(!o.auto_solver);
     }
 
     #[test]

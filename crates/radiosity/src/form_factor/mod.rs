@@ -193,34 +193,41 @@ pub fn group_by_object(
         .map(|e| mesh.object(ElementId::from(e)).index())
         .collect();
     progress.start("form factors", n as u64);
-    let sums = (0..n)
+    // Rows in fixed runs, each run's sums per (row object, column object) kept in row order and
+    // added up in that order: the same bits for any thread count.
+    const RUN: usize = 64;
+    let runs: Vec<Vec<(usize, Vec<f64>)>> = (0..n.div_ceil(RUN))
         .into_par_iter()
-        .fold(
-            || (vec![0.0f32; n], vec![0.0f64; k * k]),
-            |(mut row, mut acc), i| {
-                if progress.cancelled() {
-                    return (row, acc); // the caller checks `progress.cancelled()`
+        .map_init(
+            || vec![0.0f32; n],
+            |row, r| {
+                let mut out: Vec<(usize, Vec<f64>)> = Vec::new();
+                for i in r * RUN..((r + 1) * RUN).min(n) {
+                    if progress.cancelled() {
+                        break; // the caller checks `progress.cancelled()`
+                    }
+                    method.row(ElementId::from(i), row);
+                    let a = object_of[i];
+                    if out.last().is_none_or(|(b, _)| *b != a) {
+                        out.push((a, vec![0.0f64; k]));
+                    }
+                    let acc = &mut out.last_mut().expect("pushed above").1;
+                    let ai = mesh.area[i];
+                    for (j, f) in row.iter().enumerate() {
+                        acc[object_of[j]] += ai * *f as f64;
+                    }
+                    progress.inc(1);
                 }
-                method.row(ElementId::from(i), &mut row);
-                let a = object_of[i];
-                let ai = mesh.area[i];
-                for (j, f) in row.iter().enumerate() {
-                    acc[a * k + object_of[j]] += ai * *f as f64;
-                }
-                progress.inc(1);
-                (row, acc)
+                out
             },
         )
-        .map(|(_, acc)| acc)
-        .reduce(
-            || vec![0.0f64; k * k],
-            |mut x, y| {
-                for (a, b) in x.iter_mut().zip(y) {
-                    *a += b;
-                }
-                x
-            },
-        );
+        .collect();
+    let mut sums = vec![0.0f64; k * k];
+    for (a, v) in runs.into_iter().flatten() {
+        for (b, x) in v.into_iter().enumerate() {
+            sums[a * k + b] += x;
+        }
+    }
     progress.finish();
     let mut areas = vec![0.0; k];
     for (e, a) in object_of.iter().enumerate() {
