@@ -206,15 +206,29 @@ where
     T: Element + Send,
     F: FnOnce(&mut [T]) + Send,
 {
+    fill_new_with(py, shape, fill).0
+}
+
+/// [`fill_new`], returning what `fill` returns too.
+pub fn fill_new_with<'py, T, R, F>(
+    py: Python<'py>,
+    shape: &[usize],
+    fill: F,
+) -> (Bound<'py, PyArrayDyn<T>>, R)
+where
+    T: Element + Send,
+    R: Send,
+    F: FnOnce(&mut [T]) -> R + Send,
+{
     let a = PyArrayDyn::<T>::zeros(py, shape, false);
-    {
+    let r = {
         // SAFETY: `a` was just created here and no other reference to its data exists; it is
         // C-contiguous, so the slice covers exactly its elements.
         #[allow(unsafe_code)]
         let out = unsafe { a.as_slice_mut() }.expect("a new array is contiguous");
-        py.detach(|| fill(out));
-    }
-    a
+        py.detach(|| fill(out))
+    };
+    (a, r)
 }
 
 /// Converts `src` into `dst` in parallel chunks (for large outputs).

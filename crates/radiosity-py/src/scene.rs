@@ -5,10 +5,10 @@ use crate::errors::{invalid, IntoPy};
 use crate::mesh::PyMesh;
 use crate::progress;
 use glam::{DVec3, Vec3};
-use numpy::PyArray1;
+use numpy::{PyArray1, PyArrayDyn};
 use pyo3::prelude::*;
 use radiosity::scene::arrays::Arrays;
-use radiosity::visibility::{Ray, NO_ID};
+use radiosity::visibility::{self, Ray, NO_ID};
 use radiosity::{Camera, Mesh, MeshParams, Scene, Visibility};
 use rayon::prelude::*;
 use std::sync::{Arc, OnceLock};
@@ -135,13 +135,16 @@ pub fn mesh_params(
     }
 }
 
-/// Rays from numpy: (n, 3) origins and directions, tmax a number or (n,).
-fn rays(
-    py: Python<'_>,
-    origins: &Bound<'_, PyAny>,
-    directions: &Bound<'_, PyAny>,
-    tmax: &Bound<'_, PyAny>,
-) -> PyResult<Vec<Ray>> {
+/// Whether each numpy ray ((n, 3) origins and directions, tmax a number or (n,)) is blocked
+/// in `vis`. The rays are made chunk by chunk inside the parallel trace (no array of rays is
+/// built first: that pass cost about a tenth of a 1M-ray batch).
+fn occluded_rays<'py>(
+    py: Python<'py>,
+    origins: &Bound<'py, PyAny>,
+    directions: &Bound<'py, PyAny>,
+    tmax: &Bound<'py, PyAny>,
+    vis: &Visibility,
+) -> PyResult<Bound<'py, PyArrayDyn<bool>>> {
     let o = arrays::floats(origins, "origins", true)?;
     let d = arrays::floats(directions, "directions", true)?;
     check_shape(py, "origins", &o.shape(), &[None, Some(3)])?;
@@ -162,43 +165,41 @@ fn rays(
     let rt = t.as_ref().map(|t| t.readonly());
     let (ov, dv) = (ro.view(), rd.view());
     let tv = rt.as_ref().map(|r| r.view());
-    let (out, bad) = py.detach(|| {
-        const CHUNK: usize = 4096;
-        let blank = Ray {
-            origin: Vec3::ZERO,
-            dir: Vec3::ZERO,
-            tmax: 0.0,
-        };
-        let mut out = vec![blank; n];
-        let bad = out
-            .par_chunks_mut(CHUNK)
+    const C: usize = visibility::CHUNK;
+    let ignore = [[NO_ID; 2]; C];
+    let (out, bad) = arrays::fill_new_with::<bool, _, _>(py, &[n], |out| {
+        out.par_chunks_mut(C)
             .enumerate()
             .filter_map(|(c, chunk)| {
-                let mut bad = None;
-                for (k, r) in chunk.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
+                let blank = Ray {
+                    origin: Vec3::ZERO,
+                    dir: Vec3::ZERO,
+                    tmax: 0.0,
+                };
+                let mut rays = [blank; C];
+                let rays = &mut rays[..chunk.len()];
+                for (k, r) in rays.iter_mut().enumerate() {
+                    let i = c * C + k;
                     r.origin = Vec3::new(ov.f32(3 * i), ov.f32(3 * i + 1), ov.f32(3 * i + 2));
                     r.dir = Vec3::new(dv.f32(3 * i), dv.f32(3 * i + 1), dv.f32(3 * i + 2));
                     r.tmax = tv.map_or(scalar_t, |t| t.f32(i));
-                    let ok = r.origin.is_finite() && r.dir.is_finite() && !r.tmax.is_nan();
-                    if !ok && bad.is_none() {
-                        bad = Some(i);
+                    if !(r.origin.is_finite() && r.dir.is_finite() && !r.tmax.is_nan()) {
+                        let name = if !r.origin.is_finite() {
+                            "origins"
+                        } else if !r.dir.is_finite() {
+                            "directions"
+                        } else {
+                            "tmax"
+                        };
+                        return Some((i, name));
                     }
                 }
-                bad
+                vis.occluded_chunk(rays, &ignore, chunk);
+                None
             })
-            .min();
-        (out, bad)
+            .min()
     });
-    if let Some(i) = bad {
-        let r = &out[i];
-        let name = if !r.origin.is_finite() {
-            "origins"
-        } else if !r.dir.is_finite() {
-            "directions"
-        } else {
-            "tmax"
-        };
+    if let Some((i, name)) = bad {
         return Err(invalid(py, format!("{name}[{i}]: not finite (as float32)")));
     }
     Ok(out)
@@ -357,13 +358,8 @@ impl PyScene {
         tmax: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<bool>>> {
         let one = 1.0f64.into_pyobject(py)?.into_any();
-        let rays = rays(py, origins, directions, tmax.unwrap_or(&one))?;
         let vis = py.detach(|| self.occluders()).py(py)?;
-        let n = rays.len();
-        let out = arrays::fill_new::<bool, _>(py, &[n], |out| {
-            let ignore = vec![[NO_ID; 2]; n];
-            vis.occluded_batch(&rays, &ignore, out);
-        });
+        let out = occluded_rays(py, origins, directions, tmax.unwrap_or(&one), vis)?;
         Ok(out.cast_into::<PyArray1<bool>>()?)
     }
 

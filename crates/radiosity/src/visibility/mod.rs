@@ -71,7 +71,7 @@ pub struct Hit {
 pub const NO_ID: u32 = u32::MAX;
 
 /// Rays per rayon task in the batched queries.
-const CHUNK: usize = 256;
+pub const CHUNK: usize = 256;
 
 /// The ray-query structure.
 #[derive(Clone, Debug)]
@@ -121,6 +121,14 @@ impl Visibility {
             u: h.u,
             v: h.v,
         }
+    }
+
+    /// [`Self::occluded`] for a run of rays on this thread (as one task of
+    /// [`Self::occluded_batch`], for callers that make their rays chunk by chunk).
+    pub fn occluded_chunk(&self, rays: &[Ray], ignore: &[[u32; 2]], out: &mut [bool]) {
+        let n = rays.len().min(ignore.len()).min(out.len());
+        self.bvh
+            .occluded_chunk(&rays[..n], &ignore[..n], &mut out[..n]);
     }
 
     /// [`Self::occluded`] for many rays in parallel: `out[k]` for `rays[k]` with `ignore[k]`
