@@ -10,7 +10,7 @@
 //!    `exp(-rays (F_ij + F_ji))`: at the default 1,024 rays, 0.3% for a pair with F = 0.003
 //!    either way. Rays find *surfaces* far more reliably than elements: every element pair of
 //!    two (input) surfaces that some ray joined is a candidate too, when its unoccluded
-//!    centroid-to-centroid factor reaches a tenth of `min_factor` (and within `cutoff`). On a
+//!    centroid-to-centroid factor reaches half of `min_factor` (and within `cutoff`). On a
 //!    finely meshed surface most of a row sits in factors below `1 / rays`, which element rays
 //!    alone miss; this finds them.
 //! 2. **Exact kernel.** Each discovered pair gets the `exact` method's symmetric value
@@ -62,6 +62,7 @@ use crate::sampling::{mix64, point_on_polygon, Rng};
 use crate::visibility::Ray;
 use rayon::prelude::*;
 use std::io::Write;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// A square sparse factor matrix in compressed sparse rows, with the areas.
 #[derive(Clone, Debug, PartialEq)]
@@ -280,9 +281,10 @@ impl Factors for Csr {
 }
 
 /// An element pair of two surfaces that see each other is evaluated when its unoccluded
-/// centroid-to-centroid factor is at least this times `min_factor` (the centroid kernel is rough
-/// for near pairs, which it overestimates, and for pairs of large elements).
-const EXPAND_MARGIN: f64 = 0.1;
+/// centroid-to-centroid factor is at least this times `min_factor`: the small factors are those
+/// of distant pairs, where the centroid kernel is within a few percent (near pairs, where it is
+/// rough, have factors far above any sensible `min_factor`).
+const EXPAND_MARGIN: f64 = 0.5;
 
 /// Parameters of [`sparse_factors`] (see the module header).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -321,9 +323,9 @@ pub struct SparseStats {
     pub elements: usize,
     /// Discovery rays cast.
     pub rays: u64,
-    /// Distinct pairs to evaluate: found by the rays or from surface pairs.
+    /// Distinct pairs evaluated: from the surface pairs the rays found, or found by the rays.
     pub pairs_found: usize,
-    /// Element pairs proposed by the surface pairs the rays found (before merging).
+    /// Of those, the element pairs of surface pairs.
     pub pairs_from_surfaces: usize,
     /// Pairs skipped by the distance cut-off.
     pub pairs_cut: usize,
@@ -408,16 +410,7 @@ pub fn sparse_factors(
         .map(|i| mesh.area[i] * found[i].1 as f64 / params.rays as f64)
         .sum::<f64>()
         / total_area;
-    let mut pairs: Vec<(u32, u32)> = found
-        .iter()
-        .enumerate()
-        .flat_map(|(i, (hits, _))| {
-            hits.iter()
-                .map(move |&j| (i.min(j as usize) as u32, i.max(j as usize) as u32))
-        })
-        .collect();
-    // Surface pairs: every element pair of two surfaces some ray joined, where the unoccluded
-    // centroid kernel can reach `min_factor` (see the module header).
+    // Surface pairs some ray joined (see the module header).
     let mut surface_pairs: Vec<(u32, u32)> = found
         .iter()
         .enumerate()
@@ -429,42 +422,40 @@ pub fn sparse_factors(
             })
         })
         .collect();
-    drop(found);
     surface_pairs.par_sort_unstable();
     surface_pairs.dedup();
     let floor = EXPAND_MARGIN * params.min_factor;
     let cut2 = params.cutoff.map(|c| c * c);
-    let expanded: Vec<(u32, u32)> = surface_pairs
-        .par_iter()
-        .flat_map_iter(|&(s, t)| {
-            let (rs, rt) = (
-                mesh.surface_elements[s as usize].clone(),
-                mesh.surface_elements[t as usize].clone(),
-            );
-            rs.flat_map(move |a| rt.clone().map(move |b| (a, b)))
-                .filter(|&(a, b)| {
-                    let (ia, ib) = (a as usize, b as usize);
-                    let d = mesh.centroid[ib] - mesh.centroid[ia];
-                    let r2 = d.length_squared();
-                    if cut2.is_some_and(|c2| r2 > c2) {
-                        return false;
-                    }
-                    let c = mesh.normal[ia].dot(d) * -mesh.normal[ib].dot(d);
-                    if c <= 0.0 {
-                        return false;
-                    }
-                    let k = c / (std::f64::consts::PI * r2 * r2);
-                    k * mesh.area[ia].max(mesh.area[ib]) >= floor
-                })
-                .map(|(a, b)| (a.min(b), a.max(b)))
+    // Whether an element pair of two different surfaces is a candidate of the expansion: in
+    // front of both, within the cut-off, and a centroid kernel that can reach `min_factor`.
+    let candidate = |a: usize, b: usize| -> bool {
+        let d = mesh.centroid[b] - mesh.centroid[a];
+        let r2 = d.length_squared();
+        if cut2.is_some_and(|c2| r2 > c2) {
+            return false;
+        }
+        let c = mesh.normal[a].dot(d) * -mesh.normal[b].dot(d);
+        c > 0.0 && c / (std::f64::consts::PI * r2 * r2) * mesh.area[a].max(mesh.area[b]) >= floor
+    };
+    // Ray-found pairs the expansion does not propose (same surface, or a centroid kernel
+    // below the floor), evaluated as well.
+    let mut extra: Vec<(u32, u32)> = found
+        .iter()
+        .enumerate()
+        .flat_map(|(i, (hits, _))| {
+            hits.iter()
+                .map(move |&j| (i.min(j as usize) as u32, i.max(j as usize) as u32))
+        })
+        .filter(|&(a, b)| {
+            let (a, b) = (a as usize, b as usize);
+            mesh.surface[a] == mesh.surface[b] || !candidate(a, b)
         })
         .collect();
-    let pairs_expanded = expanded.len();
-    pairs.extend(expanded);
-    pairs.par_sort_unstable();
-    pairs.dedup();
-    let pairs_found = pairs.len();
-    // 2. Exact values.
+    drop(found);
+    extra.par_sort_unstable();
+    extra.dedup();
+    // 2. Exact values, evaluated as the pairs are made (the candidate list is never stored:
+    // on the urban block it is 38 M pairs), keeping those above `min_factor`.
     let exact = ExactParams {
         rays_per_side: params.rays_per_side,
         seed: params.seed,
@@ -475,50 +466,68 @@ pub fn sparse_factors(
     } else {
         None
     };
-    progress.start("thermal: exact factors", pairs.len() as u64);
-    let values: Vec<(u32, u32, f64, u8)> = pairs
-        .par_chunks(4096)
-        .flat_map_iter(|chunk| {
-            let mut s = Scratch::default();
-            let out: Vec<(u32, u32, f64, u8)> = chunk
-                .iter()
-                .map(|&(a, b)| {
-                    let (ia, ib) = (a as usize, b as usize);
-                    if let Some(c2) = cut2 {
-                        if mesh.centroid[ia].distance_squared(mesh.centroid[ib]) > c2 {
-                            return (a, b, 0.0, 1);
-                        }
+    let evaluated = AtomicUsize::new(0);
+    let cut = AtomicUsize::new(0);
+    let value = |a: u32, b: u32, s: &mut Scratch| -> Option<(u32, u32, f64)> {
+        let (ia, ib) = (a as usize, b as usize);
+        evaluated.fetch_add(1, Ordering::Relaxed);
+        if let Some(c2) = cut2 {
+            if mesh.centroid[ia].distance_squared(mesh.centroid[ib]) > c2 {
+                cut.fetch_add(1, Ordering::Relaxed);
+                return None;
+            }
+        }
+        let g = pair_g(
+            mesh,
+            occ,
+            culler.as_ref(),
+            ElementId(a),
+            ElementId(b),
+            &exact,
+            s,
+        );
+        let f = (g / mesh.area[ia]).max(g / mesh.area[ib]);
+        (g > 0.0 && f >= params.min_factor).then_some((a, b, g))
+    };
+    progress.start("thermal: exact factors", surface_pairs.len() as u64 + 1);
+    let mut kept: Vec<(u32, u32, f64)> = surface_pairs
+        .par_iter()
+        .flat_map_iter(|&(s, t)| {
+            let (rs, rt) = (
+                mesh.surface_elements[s as usize].clone(),
+                mesh.surface_elements[t as usize].clone(),
+            );
+            let mut scratch = Scratch::default();
+            let mut out = Vec::new();
+            for a in rs {
+                for b in rt.clone() {
+                    if candidate(a as usize, b as usize) {
+                        let (lo, hi) = (a.min(b), a.max(b));
+                        out.extend(value(lo, hi, &mut scratch));
                     }
-                    let g = pair_g(
-                        mesh,
-                        occ,
-                        culler.as_ref(),
-                        ElementId(a),
-                        ElementId(b),
-                        &exact,
-                        &mut s,
-                    );
-                    let f = (g / mesh.area[ia]).max(g / mesh.area[ib]);
-                    if g > 0.0 && f >= params.min_factor {
-                        (a, b, g, 0)
-                    } else {
-                        (a, b, 0.0, 2)
-                    }
-                })
-                .collect();
-            progress.inc(chunk.len() as u64);
+                }
+            }
+            progress.inc(1);
             out.into_iter()
         })
         .collect();
+    let pairs_expanded = evaluated.load(Ordering::Relaxed);
+    kept.par_extend(extra.par_chunks(4096).flat_map_iter(|chunk| {
+        let mut scratch = Scratch::default();
+        chunk
+            .iter()
+            .filter_map(|&(a, b)| value(a, b, &mut scratch))
+            .collect::<Vec<_>>()
+            .into_iter()
+    }));
+    progress.inc(1);
     progress.finish();
-    drop(pairs);
-    let pairs_cut = values.iter().filter(|v| v.3 == 1).count();
-    let pairs_dropped = values.iter().filter(|v| v.3 == 2).count();
-    let kept: Vec<(u32, u32, f64)> = values
-        .into_iter()
-        .filter(|v| v.3 == 0)
-        .map(|(a, b, g, _)| (a, b, g))
-        .collect();
+    crate::progress::check(progress)?;
+    // Deterministic order whatever the threads did.
+    kept.par_sort_unstable_by_key(|&(a, b, _)| ((a as u64) << 32) | b as u64);
+    let pairs_found = evaluated.load(Ordering::Relaxed);
+    let pairs_cut = cut.load(Ordering::Relaxed);
+    let pairs_dropped = pairs_found - pairs_cut - kept.len();
     let pairs_kept = kept.len();
     let mut csr = Csr::from_pairs(n, mesh.area.clone(), &kept);
     drop(kept);
