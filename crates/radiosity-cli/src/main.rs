@@ -329,30 +329,56 @@ fn info(a: InfoArgs) -> radiosity::Result<()> {
             "camera": scene.camera.is_some(),
             "warnings": scene.warnings,
         });
-        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+        print_stdout(&(serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"));
         return Ok(());
     }
-    println!("scene:      {}", scene.source);
-    println!("objects:    {}", scene.objects.len());
-    for (n, s, ar) in &objects {
-        println!("  {n:<24} {s:>6} surfaces  area {ar:.6}");
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    // Lines into `out`, written at once by `print_stdout` (a closed pipe is not an error).
+    macro_rules! out_line {
+        ($($t:tt)*) => {
+            let _ = writeln!(out, $($t)*);
+        };
     }
-    println!("surfaces:   {}", scene.surfaces.len());
-    println!("triangles:  {triangles}");
-    println!("total area: {:.6}", scene.total_area());
-    println!("emitters:   {}", emitters.len());
+    out_line!("scene:      {}", scene.source);
+    out_line!("objects:    {}", scene.objects.len());
+    for (n, s, ar) in &objects {
+        out_line!("  {n:<24} {s:>6} surfaces  area {ar:.6}");
+    }
+    out_line!("surfaces:   {}", scene.surfaces.len());
+    out_line!("triangles:  {triangles}");
+    out_line!("total area: {:.6}", scene.total_area());
+    out_line!("emitters:   {}", emitters.len());
     for (n, e, ar) in &emitters {
-        println!("  {n:<24} L_e = ({}, {}, {})  area {ar:.6}", e.x, e.y, e.z);
+        out_line!("  {n:<24} L_e = ({}, {}, {})  area {ar:.6}", e.x, e.y, e.z);
     }
     if let Some(b) = bounds {
-        println!(
+        out_line!(
             "bounds:     ({}, {}, {}) .. ({}, {}, {})",
-            b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z
+            b.min.x,
+            b.min.y,
+            b.min.z,
+            b.max.x,
+            b.max.y,
+            b.max.z
         );
     }
-    println!(
+    out_line!(
         "camera:     {}",
         if scene.camera.is_some() { "yes" } else { "no" }
     );
+    print_stdout(&out);
     Ok(())
+}
+
+/// Writes `s` to stdout; a reader that closed the pipe early (`radiosity info x | head`) ends
+/// the output quietly instead of panicking as `println!` does.
+fn print_stdout(s: &str) {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    if let Err(e) = stdout.write_all(s.as_bytes()).and_then(|()| stdout.flush()) {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("error: writing to stdout: {e}");
+        }
+    }
 }

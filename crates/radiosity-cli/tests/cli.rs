@@ -406,3 +406,27 @@ fn export_writes_a_glb_of_a_glb_scene_and_plates_are_two_sided_on_request() {
     let bad = radiosity(&["export", "cornell", "-o", "x.obj"]);
     assert!(String::from_utf8_lossy(&bad.stderr).contains(".ply, .glb"));
 }
+
+/// `radiosity info cornell | head -1`: a reader that closes the pipe first ends the output
+/// quietly (exit 0), not with a panic (exit 101).
+#[test]
+fn info_into_a_closed_pipe_exits_cleanly() {
+    use std::process::Stdio;
+    for json in [false, true] {
+        let mut args = vec!["info", "cornell"];
+        if json {
+            args.push("--json");
+        }
+        let mut child = Command::new(env!("CARGO_BIN_EXE_radiosity"))
+            .args(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take()); // the reader is gone before anything is written
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{:?}: {err}", out.status);
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
