@@ -4,16 +4,14 @@
 
 use crate::arrays;
 use crate::errors::{invalid, IntoPy};
-use crate::mesh::PyMesh;
 use crate::progress;
-use crate::scene::{mesh_params, PyScene};
+use crate::scene::mesh_params;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use radiosity::form_factor::{self, sparse, GroupedFactors, Occluders};
 use radiosity::options::{check_method, FactorRequest};
 use radiosity::{Mesh, MeshParams};
-use std::sync::Arc;
 
 fn grouped<'py>(
     py: Python<'py>,
@@ -75,26 +73,7 @@ pub fn view_factors<'py>(
     .settings()
     .py(py)?;
     let params = mesh_params(py, elements, max_edge)?;
-    let (scene, given): (Arc<radiosity::Scene>, Option<Arc<Mesh>>) =
-        if let Ok(m) = target.cast::<PyMesh>() {
-            if params.is_some() {
-                return Err(invalid(
-                    py,
-                    "elements/max_edge: the target is already a mesh".into(),
-                ));
-            }
-            (m.get().scene.clone(), Some(m.get().mesh.clone()))
-        } else if let Ok(s) = target.cast::<PyScene>() {
-            (s.get().scene.clone(), None)
-        } else {
-            return Err(invalid(
-                py,
-                format!(
-                    "target: expected a Scene or a Mesh, got {}",
-                    target.get_type().name()?
-                ),
-            ));
-        };
+    let (scene, given) = crate::mesh::scene_or_mesh(py, target, params.is_some())?;
     let by_object = match group_by.as_deref() {
         Some("object") => true,
         Some("element") => false,

@@ -109,3 +109,32 @@ impl PyMesh {
         )
     }
 }
+
+/// A `Scene` or a `Mesh` argument (`target` of `solve` and `view_factors`): the scene, and the
+/// mesh when one was given. `sized`: the caller also gave `elements`/`max_edge`, which a mesh
+/// cannot take.
+pub fn scene_or_mesh(
+    py: Python<'_>,
+    target: &Bound<'_, PyAny>,
+    sized: bool,
+) -> PyResult<(Arc<Scene>, Option<Arc<Mesh>>)> {
+    if let Ok(m) = target.cast::<PyMesh>() {
+        if sized {
+            return Err(crate::errors::invalid(
+                py,
+                "elements/max_edge: the target is already a mesh".into(),
+            ));
+        }
+        Ok((m.get().scene.clone(), Some(m.get().mesh.clone())))
+    } else if let Ok(s) = target.cast::<crate::scene::PyScene>() {
+        Ok((s.get().scene.clone(), None))
+    } else {
+        Err(crate::errors::invalid(
+            py,
+            format!(
+                "target: expected a Scene or a Mesh, got {}",
+                target.get_type().name()?
+            ),
+        ))
+    }
+}

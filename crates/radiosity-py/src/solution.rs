@@ -6,7 +6,7 @@ use crate::arrays;
 use crate::errors::{invalid, to_py, IntoPy};
 use crate::mesh::PyMesh;
 use crate::progress;
-use crate::scene::{mesh_params, PyCamera, PyScene};
+use crate::scene::{mesh_params, PyCamera};
 use glam::DVec3;
 use numpy::{PyArray1, PyArray2, PyArrayDyn};
 use pyo3::prelude::*;
@@ -93,25 +93,7 @@ pub fn solve<'py>(
     let mut opts = request.options().py(py)?;
     opts.indirect = indirect;
     let q = request.quality().py(py)?;
-    let (scene, mesh): (Arc<Scene>, Option<Arc<Mesh>>) = if let Ok(m) = target.cast::<PyMesh>() {
-        if request.mesh.is_some() {
-            return Err(invalid(
-                py,
-                "elements/max_edge: the target is already a mesh".into(),
-            ));
-        }
-        (m.get().scene.clone(), Some(m.get().mesh.clone()))
-    } else if let Ok(s) = target.cast::<PyScene>() {
-        (s.get().scene.clone(), None)
-    } else {
-        return Err(invalid(
-            py,
-            format!(
-                "target: expected a Scene or a Mesh, got {}",
-                target.get_type().name()?
-            ),
-        ));
-    };
+    let (scene, mesh) = crate::mesh::scene_or_mesh(py, target, request.mesh.is_some())?;
     let solved = progress::run(py, progress, |p| match &mesh {
         Some(m) => pipeline::solve_mesh(Mesh::clone(m), &opts, p),
         None => pipeline::solve_scene(&scene, &opts, p),

@@ -61,3 +61,23 @@ fn readers_survive_mutated_inputs() {
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// Replays one input with the panic hook in place (so a finding shows where it panics):
+/// `FUZZ_REPLAY=gltf:1:1584 cargo test --test fuzz_readers -- --ignored replay --nocapture`
+/// (reader, seed, index, as a campaign's report names them).
+#[test]
+#[ignore = "a debugging tool: needs FUZZ_REPLAY=reader:seed:index"]
+fn replay() {
+    let spec = std::env::var("FUZZ_REPLAY").expect("FUZZ_REPLAY=reader:seed:index");
+    let parts: Vec<&str> = spec.split(':').collect();
+    assert_eq!(parts.len(), 3, "FUZZ_REPLAY=reader:seed:index, got {spec}");
+    let (reader, seed, index) = (
+        parts[0],
+        parts[1].parse().expect("seed"),
+        parts[2].parse().expect("index"),
+    );
+    let corpus = fuzz::corpus(reader);
+    let data = fuzz::input(reader, &corpus, seed, index);
+    println!("{} bytes: {:?}", data.len(), String::from_utf8_lossy(&data));
+    println!("parsed: {}", fuzz::run_reader(reader, &data));
+}

@@ -72,12 +72,126 @@ pub fn load(path: &Path) -> Result<Scene> {
 
 /// Parses glTF JSON or GLB bytes. `file` names it in messages; `base` is the folder external
 /// URIs resolve against (`None`: only embedded data and data URIs may be used).
+///
+/// The `gltf` crate (1.4.1) panics on some malformed files (found by our fuzzer: a GLB length
+/// below its header's, index accessors of float type, unchecked accessor indices and counts).
+/// The cases found are checked here first, with messages; anything else it panics on is
+/// caught and returned as an error naming the file.
 pub fn parse(bytes: &[u8], file: &str, base: Option<&Path>) -> Result<Scene> {
+    check_glb_header(bytes, file)?;
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        parse_checked(bytes, file, base)
+    })) {
+        Ok(r) => r,
+        Err(payload) => {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".into());
+            Err(Error::parse(
+                file,
+                0,
+                format!("glTF: malformed file (the glTF library failed: {msg})"),
+            ))
+        }
+    }
+}
+
+/// A GLB container's header and first chunk header, checked before the `gltf` crate reads
+/// them (it subtracts the header size from the stated length unchecked).
+fn check_glb_header(bytes: &[u8], file: &str) -> Result<()> {
+    if !bytes.starts_with(b"glTF") {
+        return Ok(());
+    }
+    let word = |k: usize| {
+        bytes
+            .get(k..k + 4)
+            .map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]) as usize)
+    };
+    let bad = |what: String| Err(Error::parse(file, 0, format!("GLB: {what}")));
+    let (Some(length), Some(chunk)) = (word(8), word(12)) else {
+        return bad(format!(
+            "{} bytes is shorter than the 20-byte header",
+            bytes.len()
+        ));
+    };
+    if length < 20 || length > bytes.len() {
+        return bad(format!(
+            "the header's length {length} is not between 20 and the file's {} bytes",
+            bytes.len()
+        ));
+    }
+    if chunk > length - 20 {
+        return bad(format!(
+            "the first chunk's length {chunk} runs past the stated length {length}"
+        ));
+    }
+    Ok(())
+}
+
+fn parse_checked(bytes: &[u8], file: &str, base: Option<&Path>) -> Result<Scene> {
     let err = |e: gltf::Error| match e {
         gltf::Error::Deserialize(j) => Error::parse(file, j.line(), format!("glTF JSON: {j}")),
         other => Error::parse(file, 0, format!("glTF: {other}")),
     };
-    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice(bytes).map_err(err)?;
+    // Parsed without the crate's validation, which indexes a primitive's POSITION accessor
+    // before checking it exists (gltf-json 1.4.1, `primitive_validate_hook`: a panic on a
+    // bad index, found by our fuzzer); that index is checked here first, then the crate
+    // validates the rest.
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(err)?;
+    let json = document.into_json();
+    for (a, acc) in json.accessors.iter().enumerate() {
+        if acc.count.0 == 0 {
+            return Err(Error::parse(
+                file,
+                0,
+                format!("glTF: accessors[{a}] has count 0 (at least 1 is required)"),
+            ));
+        }
+    }
+    for (m, mesh) in json.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            if let Some(ix) = &prim.indices {
+                use gltf::json::accessor::ComponentType as C;
+                use gltf::json::validation::Checked;
+                let ok = json.accessors.get(ix.value()).is_some_and(|acc| {
+                    matches!(
+                        acc.component_type,
+                        Checked::Valid(gltf::json::accessor::GenericComponentType(
+                            C::U8 | C::U16 | C::U32
+                        ))
+                    )
+                });
+                if !ok {
+                    return Err(Error::parse(
+                        file,
+                        0,
+                        format!(
+                            "glTF: meshes[{m}].primitives[{p}].indices must be an accessor of \
+                             unsigned integers"
+                        ),
+                    ));
+                }
+            }
+            for (semantic, index) in &prim.attributes {
+                if index.value() >= json.accessors.len() {
+                    return Err(Error::parse(
+                        file,
+                        0,
+                        format!(
+                            "glTF: meshes[{m}].primitives[{p}].attributes[{semantic:?}] is \
+                             accessor {}, but there are {} accessors",
+                            index.value(),
+                            json.accessors.len()
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    let document = gltf::Document::from_json(json).map_err(err)?;
     let buffers = gltf::import_buffers(&document, base, blob).map_err(err)?;
     let mut reader = Reader {
         file,
@@ -998,10 +1112,38 @@ mod tests {
         let e = parse(&bytes[..bytes.len() / 2], "t.glb", None)
             .unwrap_err()
             .to_string();
-        assert!(e.starts_with("t.glb:0: glTF"), "{e}");
+        assert!(e.starts_with("t.glb:0: GLB: the header's length"), "{e}");
         // No triangles.
         let mut b = GltfBuilder::new();
         b.scene(&[]);
         assert!(parse(&b.glb(), "e.glb", None).is_err());
+        // Fuzzer findings in the gltf crate, now errors: a GLB length below its header's, a
+        // float index accessor, a POSITION accessor that does not exist.
+        let mut short = b.glb();
+        short[8..12].copy_from_slice(&4u32.to_le_bytes());
+        let e = parse(&short, "s.glb", None).unwrap_err().to_string();
+        assert!(e.starts_with("s.glb:0: GLB: the header's length 4"), "{e}");
+        let mut b = GltfBuilder::new();
+        let mut p = square_prim(None);
+        p.indices = Some(vec![0, 1, 2]);
+        let m = b.mesh(None, &[p]);
+        let n = b.node(json!({"mesh": m}));
+        b.scene(&[n]);
+        let ix = b.json["meshes"][0]["primitives"][0]["indices"]
+            .as_u64()
+            .unwrap() as usize;
+        b.json["accessors"][ix]["componentType"] = json!(5126);
+        let e = parse(&b.glb(), "f.glb", None).unwrap_err().to_string();
+        assert!(
+            e.contains("indices must be an accessor of unsigned integers"),
+            "{e}"
+        );
+        let mut b = GltfBuilder::new();
+        let m = b.mesh(None, &[square_prim(None)]);
+        let n = b.node(json!({"mesh": m}));
+        b.scene(&[n]);
+        b.json["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = json!(99);
+        let e = parse(&b.glb(), "p.glb", None).unwrap_err().to_string();
+        assert!(e.contains("is accessor 99, but there are"), "{e}");
     }
 }

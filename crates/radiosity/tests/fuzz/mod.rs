@@ -11,13 +11,13 @@
 //! Used by `tests/fuzz_readers.rs` (a short run in every `cargo test`) and, with
 //! `FUZZ_INPUTS=1000000`, for the recorded campaigns in `FUZZING.md`.
 
-use radiosity::scene::{mgf, obj, vs3, vtk};
+use radiosity::scene::{gltf, mgf, obj, vs3, vtk};
 use std::panic::{self, AssertUnwindSafe};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// The readers under test.
-pub const READERS: [&str; 4] = ["obj", "mgf", "vs3", "vtk"];
+pub const READERS: [&str; 5] = ["obj", "mgf", "vs3", "vtk", "gltf"];
 
 /// Parses one input with a reader; `Ok(true)` if it gave a scene, `Ok(false)` for an error.
 pub fn run_reader(reader: &str, data: &[u8]) -> bool {
@@ -46,6 +46,8 @@ pub fn run_reader(reader: &str, data: &[u8]) -> bool {
         }
         "vs3" => vs3::parse(&text, "fuzz.vs3").is_ok(),
         "vtk" => vtk::parse(data, "fuzz.vtk", "fuzz", &vtk::VtkOptions::default()).is_ok(),
+        // JSON or GLB bytes; no folder, so only embedded buffers and data URIs resolve.
+        "gltf" => gltf::parse(data, "fuzz.gltf", None).is_ok(),
         _ => panic!("unknown reader {reader}"),
     }
 }
@@ -191,6 +193,75 @@ fn dictionary(reader: &str) -> &'static [&'static str] {
             "nan",
             "\n",
             " ",
+        ],
+        "gltf" => &[
+            "\"accessors\"",
+            "\"bufferViews\"",
+            "\"buffers\"",
+            "\"buffer\"",
+            "\"byteOffset\"",
+            "\"byteLength\"",
+            "\"byteStride\"",
+            "\"componentType\"",
+            "5126",
+            "5123",
+            "5125",
+            "5121",
+            "\"count\"",
+            "\"type\"",
+            "\"VEC3\"",
+            "\"SCALAR\"",
+            "\"MAT4\"",
+            "\"indices\"",
+            "\"POSITION\"",
+            "\"mode\"",
+            "\"nodes\"",
+            "\"children\"",
+            "\"matrix\"",
+            "\"scale\"",
+            "\"rotation\"",
+            "\"translation\"",
+            "\"mesh\"",
+            "\"meshes\"",
+            "\"primitives\"",
+            "\"material\"",
+            "\"materials\"",
+            "\"scene\"",
+            "\"scenes\"",
+            "\"camera\"",
+            "\"yfov\"",
+            "\"aspectRatio\"",
+            "\"emissiveFactor\"",
+            "\"baseColorFactor\"",
+            "\"baseColorTexture\"",
+            "\"index\"",
+            "\"textures\"",
+            "\"images\"",
+            "\"uri\"",
+            "\"doubleSided\"",
+            "\"emissiveStrength\"",
+            "\"sparse\"",
+            "\"extensionsRequired\"",
+            "data:application/octet-stream;base64,",
+            "AAAA",
+            "-1",
+            "4294967295",
+            "2147483648",
+            "1e308",
+            "-1e308",
+            "1e-320",
+            "null",
+            "true",
+            "[",
+            "]",
+            "{",
+            "}",
+            ",",
+            ":",
+            "\"",
+            "glTF",
+            "JSON",
+            "BIN\0",
         ],
         _ => &[],
     }
