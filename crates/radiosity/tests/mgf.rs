@@ -37,8 +37,18 @@ fn furnace_from_an_include_gives_e_over_one_minus_rho() {
 #[test]
 fn hall_of_arrays_and_includes_loads_with_its_area() {
     let scene = Scene::load(&data("hall.mgf")).unwrap();
-    // Floor + light + 480 desks x (6 box faces + 24 cone pieces).
-    assert_eq!(scene.surfaces.len(), 2 + 480 * 30);
+    // Floor + light + 480 desks x (6 box faces + 24 cone pieces), each face two-sided (the
+    // MGF default, `sides 2`): a back side for each, recorded as its twin.
+    let fronts = 2 + 480 * 30;
+    assert_eq!(scene.surfaces.len(), 2 * fronts);
+    assert_eq!(scene.twins.len(), fronts);
+    for &(f, b) in &scene.twins {
+        let (nf, nb) = (
+            scene.surfaces[f.index()].normal(),
+            scene.surfaces[b.index()].normal(),
+        );
+        assert!((nf + nb).length() < 1e-9, "{nf} {nb}");
+    }
     let names: Vec<&str> = scene.objects.iter().map(|o| o.name.as_str()).collect();
     assert_eq!(names, ["floor", "lights", "desks"]);
     // Box: 2 (1 x 0.6) + 2 (1 x 0.75) + 2 (0.6 x 0.75); cone of 24 pieces: 24 triangles of the
@@ -50,7 +60,7 @@ fn hall_of_arrays_and_includes_loads_with_its_area() {
     let apothem = 0.2 * half.cos();
     let slant = (apothem * apothem + 0.2f64 * 0.2).sqrt();
     let cone = n * 0.5 * side * slant;
-    let want = 2.0 * 50.0 * 42.0 + 480.0 * (box_area + cone);
+    let want = 2.0 * (2.0 * 50.0 * 42.0 + 480.0 * (box_area + cone));
     let got = scene.total_area();
     assert!((got - want).abs() / want < 1e-9, "{got} vs {want}");
     // The lights are the floor lifted by 4.

@@ -31,9 +31,9 @@
 //!
 //! Specular and transmission parts (`rs`, `ts`, `td`, `ir`) are dropped with one warning per
 //! entity; `ies` luminaires are skipped with a warning; unknown entities are skipped with a
-//! warning (the format's own rule). `sides 2` (the default) cannot be honoured until the scene
-//! model has two-sided surfaces: such faces are read one-sided (front by the right-hand rule)
-//! and counted in one warning.
+//! warning (the format's own rule). `sides 2` (the default) makes a face two-sided
+//! ([`Scene::add_back_sides`]: each side has its own elements, as RenderPark does unless told
+//! to force one-sided surfaces); `sides 1` faces are one-sided, front by the right-hand rule.
 //!
 //! Errors (file:line): unknown vertex/colour/material names, too few or non-numeric arguments,
 //! non-finite values, illegal radii, unbalanced `xf`/`o`, include cycles or missing include
@@ -287,6 +287,8 @@ struct Reader<'r> {
     work: u64,
     unused: BTreeMap<String, (String, usize)>,
     two_sided_faces: usize,
+    /// Surfaces of `sides 2` faces, as runs (consecutive runs merged).
+    two_sided: Vec<std::ops::Range<usize>>,
     dropped_faces: usize,
     clamped_rho: usize,
 }
@@ -317,6 +319,7 @@ impl<'r> Reader<'r> {
             work: 0,
             unused: BTreeMap::new(),
             two_sided_faces: 0,
+            two_sided: Vec::new(),
             dropped_faces: 0,
             clamped_rho: 0,
         }
@@ -324,10 +327,14 @@ impl<'r> Reader<'r> {
 
     fn finish(mut self) -> Result<Scene> {
         let file = self.file.clone();
+        let mut backs = 0;
+        for r in std::mem::take(&mut self.two_sided) {
+            backs += self.scene.add_back_sides(r);
+        }
         if self.two_sided_faces > 0 {
             self.scene.warnings.push(format!(
-                "{file}: {} face(s) have two-sided materials ('sides 2', the MGF default); they \
-                 are read one-sided, front by the right-hand rule",
+                "{file}: {} face(s) have two-sided materials ('sides 2', the MGF default): \
+                 {backs} back side(s) added, each with its own elements",
                 self.two_sided_faces
             ));
         }
@@ -459,10 +466,12 @@ impl<'r> Reader<'r> {
                 "c" => self.colors.select(args, "colour", s)?,
                 "cxy" => {
                     let [x, y] = numbers::<2>(args, s, "cxy")?;
-                    if !(x > 0.0 && y > 0.0 && x + y < 1.0) {
+                    // The MGF parser's rule (x, y >= 0, x + y <= 1), except y = 0: no finite
+                    // colour of unit luminance has it.
+                    if !(x >= 0.0 && y > 0.0 && x + y <= 1.0) {
                         return Err(err(
                             s,
-                            format!("cxy {x} {y}: x and y must be > 0 with x + y < 1"),
+                            format!("cxy {x} {y}: need x >= 0, y > 0 and x + y <= 1"),
                         ));
                     }
                     *self.colors.get_mut() = Color(DVec3::new(x / y, 1.0, (1.0 - x - y) / y));
@@ -744,9 +753,7 @@ impl<'r> Reader<'r> {
             pts.reverse();
         }
         let (object, material) = (self.object(), self.material());
-        if self.materials.get().sides == 2 {
-            self.two_sided_faces += 1;
-        }
+        let first = self.scene.surfaces.len();
         let added = if pts.len() <= 4 {
             self.scene.add_polygon(&pts, object, material, s.line)
         } else {
@@ -759,7 +766,21 @@ impl<'r> Reader<'r> {
         if added == 0 {
             self.dropped_faces += 1;
         }
+        self.mark_sides(first);
         self.check_size(s)
+    }
+
+    /// Records the surfaces from `first` on as two-sided when the material says `sides 2`.
+    fn mark_sides(&mut self, first: usize) {
+        let end = self.scene.surfaces.len();
+        if self.materials.get().sides != 2 || end == first {
+            return;
+        }
+        self.two_sided_faces += 1;
+        match self.two_sided.last_mut() {
+            Some(r) if r.end == first => r.end = end,
+            _ => self.two_sided.push(first..end),
+        }
     }
 
     fn push_loops(&mut self, mut loops: Vec<Vec<DVec3>>, s: &Stmt) -> Result<()> {
@@ -772,9 +793,6 @@ impl<'r> Reader<'r> {
             }
         }
         let (object, material) = (self.object(), self.material());
-        if self.materials.get().sides == 2 {
-            self.two_sided_faces += 1;
-        }
         let before = self.scene.surfaces.len();
         for t in crate::mesh::polygon::triangulate_loops(&loops) {
             self.scene.add_polygon(&t, object, material, s.line);
@@ -782,6 +800,7 @@ impl<'r> Reader<'r> {
         if self.scene.surfaces.len() == before {
             self.dropped_faces += 1;
         }
+        self.mark_sides(before);
         self.check_size(s)
     }
 
@@ -1335,8 +1354,54 @@ fn reflectance(rd_xyz: DVec3) -> (DVec3, bool) {
 mod tests {
     use super::*;
 
+    /// The front sides only: the back side of a `sides 2` face (the default) is dropped, so the
+    /// geometry tests see each face once (`sides_2_faces_get_back_sides` tests the backs).
     fn read(text: &str) -> Result<Scene> {
-        parse(text, "t.mgf", &|_: &str, _: &str| None, Options::default())
+        parse(text, "t.mgf", &|_: &str, _: &str| None, Options::default()).map(fronts)
+    }
+
+    fn fronts(mut s: Scene) -> Scene {
+        let backs: std::collections::HashSet<usize> =
+            s.twins.iter().map(|&(_, b)| b.index()).collect();
+        let mut k = 0;
+        s.surfaces.retain(|_| {
+            k += 1;
+            !backs.contains(&(k - 1))
+        });
+        s.twins.clear();
+        s
+    }
+
+    #[test]
+    fn sides_2_faces_get_back_sides() {
+        let two = parse(
+            &format!("{SQUARE}f a b c d\n"),
+            "t.mgf",
+            &|_: &str, _: &str| None,
+            Options::default(),
+        )
+        .unwrap();
+        assert_eq!(two.surfaces.len(), 2);
+        assert_eq!(
+            two.twins,
+            vec![(crate::ids::SurfaceId(0), crate::ids::SurfaceId(1))]
+        );
+        let (f, b) = (two.surfaces[0].normal(), two.surfaces[1].normal());
+        assert!((f + b).length() < 1e-12, "{f} {b}");
+        assert_eq!(two.surfaces[0].material, two.surfaces[1].material);
+        assert!(two
+            .warnings
+            .iter()
+            .any(|w| w.contains("1 back side(s) added")));
+        let one = parse(
+            &format!("{SQUARE}m m =\n sides 1\nf a b c d\n"),
+            "t.mgf",
+            &|_: &str, _: &str| None,
+            Options::default(),
+        )
+        .unwrap();
+        assert_eq!(one.surfaces.len(), 1);
+        assert!(one.twins.is_empty());
     }
 
     fn read_with(text: &str, files: &[(&str, &str)]) -> Result<Scene> {
@@ -1350,7 +1415,7 @@ mod tests {
                 .find(|(n, _)| n == name)
                 .map(|(n, t)| (n.clone(), t.clone()))
         };
-        parse(text, "t.mgf", &resolve, Options::default())
+        parse(text, "t.mgf", &resolve, Options::default()).map(fronts)
     }
 
     const SQUARE: &str = "v a =\n p 0 0 0\nv b =\n p 1 0 0\nv c =\n p 1 1 0\nv d =\n p 0 1 0\n";
@@ -1383,6 +1448,17 @@ mod tests {
             rho.x > 0.5 && rho.y.abs() < 1e-9 && rho.z.abs() < 1e-9,
             "{rho}"
         );
+        // x = 0 is legal MGF (RenderPark's office2 uses `cxy 0 0.2`): a valid, finite rho.
+        let s = read(&format!(
+            "{SQUARE}c blue =\n cxy 0 0.2\nm m =\n c blue\n rd 0.3\nf a b c d\n"
+        ))
+        .unwrap();
+        let rho = s.material(s.surfaces[0].material).rho;
+        assert!(
+            rho.is_finite() && rho.min_element() >= 0.0 && rho.max_element() < 1.0,
+            "{rho}"
+        );
+        assert!(rho.z > rho.x, "{rho}");
         // Luminance of that RGB (Y row of rgb->xyz) equals rd.
         // ed: L_e = ed / pi for grey.
         let s = read(&format!("{SQUARE}m l =\n c\n ed 31.4159\nf a b c d\n")).unwrap();
@@ -1470,6 +1546,7 @@ mod tests {
                 &|_: &str, _: &str| None,
                 opts,
             )
+            .map(fronts)
             .unwrap()
         };
         let rel = |a: f64, b: f64| (a - b).abs() / b;
@@ -1551,7 +1628,8 @@ mod tests {
             ("xf\n", 1, "without a matching begin"),
             ("o a\n", 0, "unbalanced 'o'"),
             ("m nosuch\n", 1, "undefined material"),
-            ("c\ncxy 0.8 0.5\n", 2, "x + y < 1"),
+            ("c\ncxy 0.8 0.5\n", 2, "x + y <= 1"),
+            ("c\ncxy 0.3 0\n", 2, "y > 0"),
             ("i missing.mgf\n", 1, "cannot read include"),
             ("v a =\n p 0 0 0\nsph a 0\n", 3, "zero radius"),
             ("xf -a 1000000 -a 1000000\nxf\n", 1, "too large"),
