@@ -56,6 +56,28 @@ const TASK_RAYS: u32 = 2048;
 /// No element: a miss or a back-face hit.
 const NONE: u32 = u32::MAX;
 
+/// Per element, its share of the gathering and direct-light samples: `sqrt(A_i / mean A)`
+/// clamped to `[1/4, 64]`, then scaled to mean 1. The error measure weights elements by area,
+/// and `sum_i A_i s^2 / k_i` at a fixed `sum_i k_i` is smallest for `k_i ~ sqrt(A_i)`; the
+/// clamps keep small elements from going unsampled and a single huge one (a floor left whole
+/// by a coarse mesh) from taking the budget. On a uniform mesh every share is 1.
+pub fn sample_shares(area: &[f64]) -> Vec<f64> {
+    let n = area.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let mean = area.iter().sum::<f64>() / n as f64;
+    if !(mean > 0.0) {
+        return vec![1.0; n];
+    }
+    let raw: Vec<f64> = area
+        .iter()
+        .map(|&a| (a / mean).sqrt().clamp(0.25, 64.0))
+        .collect();
+    let norm = n as f64 / raw.iter().sum::<f64>();
+    raw.into_iter().map(|w| w * norm).collect()
+}
+
 /// Cosine-distributed direction about `n` (frame `t, s`) from a point of the unit square.
 #[inline]
 pub fn cosine_direction(n: DVec3, t: DVec3, s: DVec3, u: f64, v: f64) -> DVec3 {
@@ -179,6 +201,9 @@ pub struct RayTransport<'a> {
     target: Target<'a>,
     /// Per element: `1 / x_i` (exposed fraction), 1 when fully exposed.
     inv_exposed: Vec<f64>,
+    /// Per element: its share of the gathering and direct-light samples, relative to the mean
+    /// (mean 1; see [`sample_shares`]).
+    share: Vec<f64>,
     surface_normal: Vec<DVec3>,
     sampler: Sampler,
     rays: AtomicU64,
@@ -248,6 +273,7 @@ impl<'a> RayTransport<'a> {
             mesh,
             vis,
             target,
+            share: sample_shares(&mesh.area),
             inv_exposed,
             surface_normal,
             sampler,
@@ -401,8 +427,9 @@ impl<'a> RayTransport<'a> {
         received
     }
 
-    /// Gathering: every element casts `k` cosine rays in expectation (`floor(k + u)` for a
-    /// uniform `u` of its own, so a fraction of a ray a element is possible) and averages
+    /// Gathering: element `i` casts about `k` times its share ([`sample_shares`]) cosine rays
+    /// (`floor(k share + u)` for a uniform `u` of its own when `k` is fractional, so a fraction
+    /// of a ray an element is possible) and averages
     /// `value` over the elements they land on (0 for absorbed rays), divided by its exposed
     /// fraction: an unbiased estimate of `(F value)_i`. Sequence of element `i`:
     /// `sampler.sequence(mix64(key ^ i))`.
@@ -417,11 +444,15 @@ impl<'a> RayTransport<'a> {
             .into_par_iter()
             .with_min_len(64)
             .map(|i| {
-                let ki = if k.fract() == 0.0 {
-                    k as u32
+                // A whole `k`: a whole number of rays (at least 1) and their plain mean. A
+                // fractional `k`: `floor(k share + u)` rays weighted `1 / (k share)`.
+                let (ki, kw) = if k.fract() == 0.0 {
+                    let ki = ((k * self.share[i]).round() as u32).max(1);
+                    (ki, ki as f64)
                 } else {
+                    let kw = k * self.share[i];
                     let u = Rng::new(mix64(key ^ i as u64 ^ 0x5bd1_e995)).next_f64();
-                    (k + u).floor() as u32
+                    ((kw + u).floor() as u32, kw)
                 };
                 if ki == 0 {
                     return DVec3::ZERO;
@@ -436,7 +467,7 @@ impl<'a> RayTransport<'a> {
                     }
                 }
                 cast.fetch_add(ki as u64, Ordering::Relaxed);
-                sum * (self.inv_exposed[i] / k)
+                sum * (self.inv_exposed[i] / kw)
             })
             .collect();
         self.rays.fetch_add(cast.into_inner(), Ordering::Relaxed);
@@ -458,10 +489,13 @@ impl<'a> RayTransport<'a> {
         if emitters.is_empty() || k == 0 {
             return vec![DVec3::ZERO; n];
         }
+        let cast = AtomicU64::new(0);
         let out: Vec<DVec3> = (0..n)
             .into_par_iter()
             .with_min_len(64)
             .map(|i| {
+                let k = ((k as f64 * self.share[i]).round() as u32).max(1);
+                cast.fetch_add(k as u64, Ordering::Relaxed);
                 let seq = self.sampler.sequence(mix64(key ^ i as u64));
                 let poly = self.mesh.polygon(ElementId(i as u32));
                 let n_i = self.mesh.normal[i];
@@ -504,7 +538,7 @@ impl<'a> RayTransport<'a> {
                 (sum * (self.inv_exposed[i] / k as f64)).max(DVec3::ZERO)
             })
             .collect();
-        self.rays.fetch_add(n as u64 * k as u64, Ordering::Relaxed);
+        self.rays.fetch_add(cast.into_inner(), Ordering::Relaxed);
         out
     }
 }
@@ -536,7 +570,9 @@ mod tests {
             for (i, v) in g.iter().enumerate() {
                 assert_eq!(*v, DVec3::ONE, "element {i}");
             }
-            assert_eq!(rt.rays_cast(), 64 * mesh.len() as u64);
+            // 64 rays an element on average (shares by area, rounded per element).
+            let (cast, want) = (rt.rays_cast() as f64, 64.0 * mesh.len() as f64);
+            assert!((cast - want).abs() <= mesh.len() as f64, "{cast} vs {want}");
         }
     }
 
