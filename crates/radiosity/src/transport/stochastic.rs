@@ -67,7 +67,7 @@ pub fn sample_shares(area: &[f64]) -> Vec<f64> {
         return Vec::new();
     }
     let mean = area.iter().sum::<f64>() / n as f64;
-    if !(mean > 0.0) {
+    if mean.is_nan() || mean <= 0.0 {
         return vec![1.0; n];
     }
     let raw: Vec<f64> = area
