@@ -331,14 +331,14 @@ fn camera_for(a: &RenderArgs, scene: &Scene) -> Result<Camera> {
         Some(c) => c,
         None => {
             if a.camera_origin.is_none() || a.camera_target.is_none() {
-                let b = scene
-                    .bounds()
-                    .ok_or_else(|| Error::InvalidArgument("the scene is empty".into()))?;
-                let cam = render::auto_camera(&b, a.width as f64 / a.height.max(1) as f64);
+                let cam =
+                    render::camera::scene_camera(scene, a.width as f64 / a.height.max(1) as f64)
+                        .ok_or_else(|| Error::InvalidArgument("the scene is empty".into()))?;
                 if !a.solve.quiet {
                     eprintln!(
-                        "note: {} has no camera; using an automatic view of its bounds (set \
-                         --camera-origin, --camera-target, --camera-up, --fov to choose one)",
+                        "note: {} has no camera; using an automatic view (inside, if it is an \
+                         interior; set --camera-origin, --camera-target, --camera-up, --fov to \
+                         choose one)",
                         scene.source
                     );
                 }

@@ -299,7 +299,7 @@ impl PySolution {
         let aspect = width as f64 / height.max(1) as f64;
         let cam = match camera {
             Some(c) => c.camera,
-            None => camera_or_auto(self.scene.camera, self.scene.bounds(), aspect).py(py)?,
+            None => camera_or_auto(self.scene.camera, &self.scene, aspect).py(py)?,
         };
         let params = RenderParams {
             width,

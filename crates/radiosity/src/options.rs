@@ -22,7 +22,7 @@ use crate::form_factor::{MethodSettings, METHOD_NAMES};
 use crate::mesh::MeshParams;
 use crate::pipeline::{Quality, SolveOptions};
 use crate::sampling::Sampler;
-use crate::scene::{Bounds, Camera};
+use crate::scene::{Camera, Scene};
 use crate::solve::SolverKind;
 
 /// Names of the hemicube rasterisations ([`Raster`]).
@@ -221,17 +221,13 @@ impl FactorRequest {
     }
 }
 
-/// `camera` if given, else an automatic view of `bounds` for an image of `aspect` (width /
-/// height) ([`crate::render::auto_camera`]); an error for an empty scene.
-pub fn camera_or_auto(
-    camera: Option<Camera>,
-    bounds: Option<Bounds>,
-    aspect: f64,
-) -> Result<Camera> {
+/// `camera` if given, else the automatic view of `scene` for an image of `aspect` (width /
+/// height) ([`crate::render::camera::scene_camera`]: inside an interior, else framing its
+/// bounds), as the CLI chooses it; an error for an empty scene.
+pub fn camera_or_auto(camera: Option<Camera>, scene: &Scene, aspect: f64) -> Result<Camera> {
     match camera {
         Some(c) => Ok(c),
-        None => bounds
-            .map(|b| crate::render::auto_camera(&b, aspect))
+        None => crate::render::camera::scene_camera(scene, aspect)
             .ok_or_else(|| Error::InvalidArgument("the scene is empty".into())),
     }
 }
@@ -376,16 +372,13 @@ mod tests {
     }
 
     #[test]
-    fn camera_falls_back_to_the_bounds() {
-        let b = Bounds {
-            min: DVec3::ZERO,
-            max: DVec3::ONE,
-        };
-        let c = camera_or_auto(None, Some(b), 1.0).unwrap();
+    fn camera_falls_back_to_the_scene_view() {
+        let room = crate::testing::closed_box(DVec3::ONE, 0.5, 1.0);
+        let c = camera_or_auto(None, &room, 1.0).unwrap();
+        assert_eq!(c, crate::render::camera::scene_camera(&room, 1.0).unwrap());
         assert_eq!(c.target, DVec3::splat(0.5));
-        assert!(c.origin.z < 0.0);
-        assert!(camera_or_auto(None, None, 1.0).is_err());
+        assert!(camera_or_auto(None, &Scene::default(), 1.0).is_err());
         let given = crate::scene::builtin::cornell_camera();
-        assert_eq!(camera_or_auto(Some(given), Some(b), 1.0).unwrap(), given);
+        assert_eq!(camera_or_auto(Some(given), &room, 1.0).unwrap(), given);
     }
 }

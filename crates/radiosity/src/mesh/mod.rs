@@ -294,12 +294,20 @@ impl Mesh {
             objects: scene.objects.clone(),
             ..Default::default()
         };
-        // Regions the grids would serve badly are remeshed.
+        // Regions the grids would serve badly are remeshed (never a two-sided surface: its two
+        // sides must keep matching grids).
+        let twinned: std::collections::HashSet<usize> = scene
+            .twins
+            .iter()
+            .flat_map(|&(a, b)| [a.index(), b.index()])
+            .collect();
         let mut kept = vec![true; scene.surfaces.len()];
         let mut gridded: Vec<(ObjectId, MaterialId, Vec<DVec3>)> = Vec::new();
         let mut free: Vec<(ObjectId, MaterialId, remesh::RegionMesh)> = Vec::new();
         for region in remesh::regions(scene) {
-            if !remesh::should_remesh(scene, &region, max_edge) {
+            if region.surfaces.iter().any(|s| twinned.contains(s))
+                || !remesh::should_remesh(scene, &region, max_edge)
+            {
                 continue;
             }
             let Some(rm) = remesh::mesh_region(&region, remesh::RemeshParams::new(max_edge)) else {
@@ -356,7 +364,25 @@ impl Mesh {
                 mesh.surface_polys.push(Poly::from_slice(&p));
             }
         }
-        mesh.set_twins(&scene.twins)?;
+        // Kept scene surfaces come first, in order: scene index -> mesh index.
+        let mut index = vec![u32::MAX; scene.surfaces.len()];
+        let mut k = 0u32;
+        for (s, keep) in kept.iter().enumerate() {
+            if *keep {
+                index[s] = k;
+                k += 1;
+            }
+        }
+        let twins: Vec<(SurfaceId, SurfaceId)> = scene
+            .twins
+            .iter()
+            .map(|&(a, b)| {
+                let at =
+                    |s: SurfaceId| SurfaceId(index.get(s.index()).copied().unwrap_or(u32::MAX));
+                (at(a), at(b))
+            })
+            .collect();
+        mesh.set_twins(&twins)?;
         Ok(mesh)
     }
 
@@ -848,6 +874,48 @@ mod tests {
         assert!(
             Mesh::subdivide_with_limit(&scene, MeshParams::Elements(3000), est.bytes - 1).is_err()
         );
+    }
+
+    #[test]
+    fn remeshed_regions_before_a_two_sided_surface_keep_its_twin() {
+        let mut scene = Scene::default();
+        scene.materials.push(Material::default_grey());
+        scene.objects.push(Object { name: "t".into() });
+        // A 64-gon disk first (read as a fan of slivers: remeshed, its surfaces replaced),
+        // then a two-sided square: the pair must survive the renumbering.
+        let disk: Vec<DVec3> = (0..64)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 64.0;
+                DVec3::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        let fan = scene.add_polygon(&disk, ObjectId(0), MaterialId(0), 1);
+        assert!(fan > 2);
+        let p = |x: f64, y: f64| DVec3::new(x, y, 1.0);
+        let sq = scene.surfaces.len();
+        scene.add_polygon(
+            &[p(0., 0.), p(1., 0.), p(1., 1.), p(0., 1.)],
+            ObjectId(0),
+            MaterialId(0),
+            2,
+        );
+        assert_eq!(scene.add_back_sides(sq..sq + 1), 1);
+        let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(0.25)).unwrap();
+        assert!(
+            mesh.surface_elements.len() != scene.surfaces.len(),
+            "the disk was remeshed"
+        );
+        let twins: Vec<usize> = (0..mesh.surface_elements.len())
+            .filter(|&s| mesh.twin(SurfaceId(s as u32)).is_some())
+            .collect();
+        assert_eq!(twins.len(), 2);
+        for e in 0..mesh.len() {
+            let e = ElementId::from(e);
+            if let Some(t) = mesh.twin_element(e) {
+                assert!(mesh.centroid[e.index()].distance(mesh.centroid[t.index()]) < 1e-12);
+                assert!((mesh.normal[e.index()] + mesh.normal[t.index()]).length() < 1e-12);
+            }
+        }
     }
 
     #[test]

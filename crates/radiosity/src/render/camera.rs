@@ -139,10 +139,124 @@ pub fn auto_camera(bounds: &Bounds, aspect: f64) -> Camera {
     }
 }
 
+/// A camera for a scene without one: [`auto_camera`] from outside, unless the scene is an
+/// interior, where an outside view sees only the backs of its walls. Interior: from the
+/// centre of the bounds, the rays up and down (along the vertical axis) both meet the front
+/// of a face, or five of the six axis rays do. Then the camera stands inside, 5% of the
+/// longest horizontal extent in from one end, at mid height, looking along that axis at the
+/// centre. Vertical axis: z when the z extent is the smallest and under 0.8 of the others
+/// (MGF and CAD scenes are z-up), else y. Cost: a BVH over the scene's triangles and six rays.
+pub fn scene_camera(scene: &crate::scene::Scene, aspect: f64) -> Option<Camera> {
+    let b = scene.bounds()?;
+    let ext = b.max - b.min;
+    let z_up = ext.z < 0.8 * ext.x.min(ext.y);
+    let up = if z_up { DVec3::Z } else { DVec3::Y };
+    let centre = 0.5 * (b.min + b.max);
+    let mut tris = Vec::new();
+    let mut ids = Vec::new();
+    for (k, s) in scene.surfaces.iter().enumerate() {
+        for i in 1..s.vertices.len().saturating_sub(1) {
+            tris.push([s.vertices[0], s.vertices[i], s.vertices[i + 1]]);
+            ids.push(k as u32);
+        }
+    }
+    let vis = crate::visibility::Visibility::build(&tris, &ids);
+    let reach = 2.0 * ext.length().max(f64::MIN_POSITIVE);
+    let front = |d: DVec3| -> bool {
+        let ray = crate::visibility::Ray {
+            origin: centre.as_vec3(),
+            dir: (d * reach).as_vec3(),
+            tmax: 1.0,
+        };
+        vis.closest_hit(&ray, crate::visibility::NO_ID)
+            .is_some_and(|h| scene.surfaces[h.id as usize].normal().dot(d) < 0.0)
+    };
+    let axes = [DVec3::X, DVec3::Y, DVec3::Z];
+    let hits = axes
+        .iter()
+        .flat_map(|&a| [a, -a])
+        .filter(|&d| front(d))
+        .count();
+    let interior = (front(up) && front(-up)) || hits >= 5;
+    if !interior {
+        let mut c = auto_camera(&b, aspect);
+        if z_up {
+            // From the -y side, a little above, z up.
+            let dist = (c.origin - c.target).length();
+            c.origin = centre - dist * DVec3::Y + 0.3 * dist * DVec3::Z;
+            c.up = DVec3::Z;
+        }
+        return Some(c);
+    }
+    let horizontal: Vec<DVec3> = axes.into_iter().filter(|&a| a != up).collect();
+    let along = if ext.dot(horizontal[0]) >= ext.dot(horizontal[1]) {
+        horizontal[0]
+    } else {
+        horizontal[1]
+    };
+    let origin = centre - 0.45 * ext.dot(along) * along;
+    Some(Camera {
+        origin,
+        target: centre,
+        up,
+        fov_deg: INTERIOR_FOV_DEG,
+    })
+}
+
+/// Field of view of [`scene_camera`] inside an interior, degrees (horizontal).
+pub const INTERIOR_FOV_DEG: f64 = 70.0;
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::scene::builtin::cornell_camera;
+
+    #[test]
+    fn scene_camera_stands_inside_interiors_and_outside_objects() {
+        // A closed room (faces inward): inside.
+        let room = crate::testing::closed_box(DVec3::new(4.0, 3.0, 5.0), 0.5, 1.0);
+        let c = scene_camera(&room, 1.0).unwrap();
+        let b = room.bounds().unwrap();
+        assert!(
+            (c.origin - b.min).min_element() > 0.0 && (b.max - c.origin).min_element() > 0.0,
+            "{c:?}"
+        );
+        assert_eq!(c.target, 0.5 * (b.min + b.max));
+        // The same box turned inside out (faces outward: an object): outside, as auto_camera.
+        let mut object = room.clone();
+        for s in &mut object.surfaces {
+            s.vertices.reverse();
+        }
+        let c = scene_camera(&object, 1.0).unwrap();
+        assert_eq!(c, auto_camera(&b, 1.0));
+        // A flat hall, z up: floor facing up and ceiling facing down, no walls: inside,
+        // looking along x (the longest), z up.
+        let q = |z: f64, up: bool| {
+            let v = vec![
+                DVec3::new(0.0, 0.0, z),
+                DVec3::new(50.0, 0.0, z),
+                DVec3::new(50.0, 40.0, z),
+                DVec3::new(0.0, 40.0, z),
+            ];
+            if up {
+                v
+            } else {
+                v.into_iter().rev().collect()
+            }
+        };
+        let m = crate::scene::Material::default_grey();
+        let hall = crate::testing::scene_from_polygons(&[
+            ("floor", q(0.0, true), m.clone()),
+            ("ceiling", q(4.0, false), m),
+        ]);
+        let c = scene_camera(&hall, 1.0).unwrap();
+        assert_eq!(c.up, DVec3::Z);
+        assert!(
+            (c.origin.z - 2.0).abs() < 1e-9 && c.origin.x > 0.0 && c.origin.x < 25.0,
+            "{c:?}"
+        );
+        assert!(scene_camera(&crate::scene::Scene::default(), 1.0).is_none());
+    }
 
     #[test]
     fn cornell_red_wall_is_left_and_axes_orthonormal() {
