@@ -172,7 +172,8 @@ class Solution:
         exposure: Optional[float] = None,
         tonemap: str = "aces",
     ) -> None:
-        """Writes the lit element mesh (``.ply``), atomically."""
+        """Writes the lit element mesh, atomically: ``.ply`` or ``.glb`` (as ``radiosity
+        export``: linear radiance in ``COLOR_0``, ``KHR_materials_unlit``)."""
 
 def solve(
     target: Union[Scene, Mesh],

@@ -35,10 +35,11 @@ def test_camera_override_equals_the_cli(cli: Callable[..., None], tmp_path: Path
     np.testing.assert_array_equal(img, rs.read_image(out))
 
 
-def test_export_equals_the_cli(cli: Callable[..., None], tmp_path: Path) -> None:
-    out = tmp_path / "cli.ply"
+@pytest.mark.parametrize("ext", ["ply", "glb"])
+def test_export_equals_the_cli(cli: Callable[..., None], tmp_path: Path, ext: str) -> None:
+    out = tmp_path / f"cli.{ext}"
     cli("export", "cornell", "--quality", "preview", "-q", "-o", str(out))
-    mine = tmp_path / "py.ply"
+    mine = tmp_path / f"py.{ext}"
     rs.solve(rs.load("cornell"), quality="preview").export(mine)
     assert mine.read_bytes() == out.read_bytes()
 

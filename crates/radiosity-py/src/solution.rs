@@ -329,7 +329,8 @@ impl PySolution {
         }))
     }
 
-    /// Writes the lit element mesh: `.ply` (per-vertex linear radiosity and display colours).
+    /// Writes the lit element mesh, atomically: `.ply` (per-vertex linear radiosity and display
+    /// colours) or `.glb` (as `radiosity export`: `COLOR_0`, `KHR_materials_unlit`).
     #[pyo3(signature = (path, ascii = false, exposure = None, tonemap = "aces".to_string()))]
     fn export(
         &self,
@@ -339,18 +340,19 @@ impl PySolution {
         exposure: Option<f64>,
         tonemap: String,
     ) -> PyResult<()> {
-        match path.extension().and_then(|e| e.to_str()) {
-            Some("ply") => {}
+        let glb = match path.extension().and_then(|e| e.to_str()) {
+            Some("ply") => false,
+            Some("glb") => true,
             _ => {
                 return Err(invalid(
                     py,
                     format!(
-                        "{}: unsupported mesh format (supported: .ply)",
+                        "{}: unsupported mesh format (supported: .ply, .glb)",
                         path.display()
                     ),
                 ))
             }
-        }
+        };
         let display = display(py, exposure, &tonemap)?;
         let format = if ascii {
             io::PlyFormat::Ascii
@@ -359,7 +361,11 @@ impl PySolution {
         };
         let (mesh, b) = (&self.mesh, &self.solution.b);
         progress::run(py, None, |_| {
-            io::write_ply(&path, mesh, b, format, &display)
+            if glb {
+                io::write_glb(&path, mesh, b, exposure)
+            } else {
+                io::write_ply(&path, mesh, b, format, &display)
+            }
         })
     }
 
