@@ -244,8 +244,8 @@ pub fn regions(scene: &Scene) -> Vec<Region> {
         .collect()
 }
 
-/// Chains directed edges into closed loops of vertex ids.
-fn chain(edges: &[(u32, u32)]) -> Vec<Vec<u32>> {
+/// Chains directed edges into closed loops of vertex ids (loops of fewer than 3 are dropped).
+pub(crate) fn chain(edges: &[(u32, u32)]) -> Vec<Vec<u32>> {
     let mut out_edges: HashMap<u32, Vec<usize>> = HashMap::new();
     for (k, e) in edges.iter().enumerate() {
         out_edges.entry(e.0).or_default().push(k);

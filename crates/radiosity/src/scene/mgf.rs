@@ -1066,30 +1066,11 @@ fn seam_loops(pts: &[DVec3]) -> Option<Vec<Vec<DVec3>>> {
     for (p, &i) in pts.iter().zip(&idx) {
         point[i] = *p;
     }
-    let mut used = vec![false; edges.len()];
-    let mut loops: Vec<Vec<DVec3>> = Vec::new();
-    for start in 0..edges.len() {
-        if used[start] {
-            continue;
-        }
-        let mut lp = Vec::new();
-        let mut e = start;
-        loop {
-            used[e] = true;
-            lp.push(point[edges[e].0]);
-            let to = edges[e].1;
-            if to == edges[start].0 {
-                break;
-            }
-            match (0..edges.len()).find(|&f| !used[f] && edges[f].0 == to) {
-                Some(f) => e = f,
-                None => break,
-            }
-        }
-        if lp.len() >= 3 {
-            loops.push(lp);
-        }
-    }
+    let ends: Vec<(u32, u32)> = edges.iter().map(|&(a, b)| (a as u32, b as u32)).collect();
+    let mut loops: Vec<Vec<DVec3>> = crate::mesh::remesh::chain(&ends)
+        .into_iter()
+        .map(|lp| lp.into_iter().map(|v| point[v as usize]).collect())
+        .collect();
     if loops.is_empty() {
         return Some(Vec::new());
     }
