@@ -62,10 +62,7 @@ const KNOWN_EXTENSIONS: [&str; 3] = [
 
 /// Loads a `.gltf` or `.glb` file; external buffers and images resolve relative to its folder.
 pub fn load(path: &Path) -> Result<Scene> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = super::read_file(path)?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
     parse(&bytes, &path.display().to_string(), Some(&base))
 }

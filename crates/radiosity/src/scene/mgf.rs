@@ -88,10 +88,7 @@ pub type IncludeResolver<'a> = dyn Fn(&str, &str) -> Option<(String, String)> + 
 /// Loads an MGF file from disk with default [`Options`]; includes resolve relative to the
 /// including file.
 pub fn load(path: &Path) -> Result<Scene> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = super::read_file(path)?;
     let text = String::from_utf8_lossy(&bytes);
     let resolve = |name: &str, from: &str| {
         let dir = Path::new(from)

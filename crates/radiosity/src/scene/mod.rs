@@ -235,6 +235,14 @@ impl Scene {
     }
 }
 
+/// The bytes of a scene file, or an I/O error naming it (every reader's `load`).
+pub(crate) fn read_file(path: &std::path::Path) -> crate::Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| crate::Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
 impl Scene {
     /// Makes the surfaces `range` two-sided: appends to [`Scene::surfaces`] a back side for each
     /// (the same polygon with its vertices reversed, same object, material and line) and

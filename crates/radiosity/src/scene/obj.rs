@@ -26,10 +26,7 @@ pub type MtlResolver<'a> = dyn Fn(&str) -> Option<(String, String)> + 'a;
 
 /// Loads an OBJ file from disk; `mtllib` names resolve relative to its folder.
 pub fn load(path: &Path) -> Result<Scene> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = super::read_file(path)?;
     let text = String::from_utf8_lossy(&bytes);
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let resolve = |name: &str| {

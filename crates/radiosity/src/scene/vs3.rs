@@ -133,10 +133,7 @@ impl Vs3Scene {
 
 /// Reads a View3D `.vs3` file from disk.
 pub fn load(path: &Path) -> Result<Vs3Scene> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = super::read_file(path)?;
     parse(
         &String::from_utf8_lossy(&bytes),
         &path.display().to_string(),

@@ -66,10 +66,7 @@ pub fn load(path: &Path) -> Result<Scene> {
 
 /// Loads a legacy VTK file.
 pub fn load_with(path: &Path, options: &VtkOptions) -> Result<Scene> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = super::read_file(path)?;
     let stem = path
         .file_stem()
         .and_then(|s| s.to_str())
