@@ -46,8 +46,8 @@ fn disks_remesh_into_few_well_shaped_elements() {
     // The ideal mesh: squares of side h over the area (the fewest elements of edge <= h).
     let ideal = area / (h * h);
     let n = mesh.len() as f64;
-    // The issue's bar is 2x; measured 3.3x (see BENCHMARKS.md): assert what holds today.
-    assert!(n <= 3.5 * ideal, "{n} elements, ideal {ideal:.0}");
+    // The issue's bar: at most 2x (measured 192 elements, 1.91x; see BENCHMARKS.md).
+    assert!(n <= 2.0 * ideal, "{n} elements, ideal {ideal:.0}");
     let mut min_angle: f64 = 180.0;
     for e in 0..mesh.len() {
         let p = mesh.polygon(ElementId::from(e));
@@ -60,9 +60,8 @@ fn disks_remesh_into_few_well_shaped_elements() {
             min_angle = min_angle.min(ang);
         }
     }
-    // The issue asks for about 20 degrees; measured 13.8 (merged triangle pairs near the rim):
-    // this guards what the mesher achieves, the shortfall is open.
-    assert!(min_angle >= 13.0, "smallest element angle {min_angle}");
+    // The issue asks for about 20 degrees (measured 29.1).
+    assert!(min_angle >= 20.0, "smallest element angle {min_angle}");
     // Boundary simplification changes the area by at most 1% of max edge x perimeter.
     let rel = (mesh.total_area() - area).abs() / area;
     assert!(rel < 0.004, "area changed by {rel}");
@@ -79,9 +78,10 @@ fn remeshed_disk_factor_matches_the_closed_form() {
         (exact - want).abs() / want < 0.005,
         "exact {exact} vs {want}"
     );
-    let hemicube = factor(&mesh, "hemicube", 256);
+    // The issue's bar: the hemicube at res 512 within 2% of the exact factor (measured 0.36%).
+    let hemicube = factor(&mesh, "hemicube", 512);
     assert!(
-        (hemicube - want).abs() / want < 0.02,
-        "hemicube {hemicube} vs {want}"
+        (hemicube - exact).abs() / exact < 0.02,
+        "hemicube {hemicube} vs exact {exact}"
     );
 }

@@ -16,29 +16,40 @@
 //!    [`GRID_EXCESS`] times the elements of the remesh estimate. Other surfaces keep their
 //!    grids (so the Cornell box and every scene of quads mesh exactly as before).
 //! 3. **Boundary.** Vertices where the boundary runs straight are dropped; so are those within
-//!    [`RemeshParams::simplify`] x `max_edge` (default 1%) of the chord that replaces them,
-//!    chords at most `max_edge` long (a 256-gon of radius 0.8 at max edge 0.2 keeps 52 of its
-//!    256 rim vertices; the area changes by at most the tolerance times the perimeter, 0.25%
+//!    [`RemeshParams::simplify`] x `max_edge` (default 2%) of the chord that replaces them,
+//!    chords at most `max_edge` long (a 256-gon of radius 0.8 at max edge 0.2 keeps 44 of its
+//!    256 rim vertices; the area changes by at most the tolerance times the perimeter, 0.2%
 //!    there; `simplify = 0` keeps every vertex). Boundary edges longer than `max_edge` are cut
 //!    into equal parts. A region that simplifies to a convex quad or a triangle gets the usual
 //!    bilinear quad or barycentric triangle grid (and is drawn whole by the hemicube).
 //! 4. **Quads inside.** A square grid of pitch `max_edge`, aligned with the region's longest
-//!    boundary edge, is laid over the region; every cell inside it and at least
-//!    [`CORE_CLEARANCE`] x `max_edge` from the boundary becomes a quad element.
+//!    boundary edge, is laid over the region; every cell inside it and at least a clearance
+//!    x `max_edge` from the boundary becomes a quad element.
 //! 5. **Triangles in the band** between the quads and the boundary: a constrained Delaunay
 //!    triangulation (`spade`) of the boundary and the quad block's outline, refined by
 //!    Ruppert/Chew refinement to a minimum angle of [`MIN_ANGLE_DEG`] (except where the input
 //!    boundary forces a smaller one) with constraint edges kept whole (so the quads' edges are
-//!    never split: no T-junctions), then split at the midpoints of edges longer than
-//!    `max_edge` until none is.
+//!    never split: no T-junctions).
 //! 6. **Quads in the band.** Pairs of band triangles sharing an edge are merged into a quad
-//!    when it is convex with every angle in [`QUAD_ANGLES_DEG`], best-shaped first.
+//!    when it is convex with every angle in [`QUAD_ANGLES_DEG`] and its four sides at most
+//!    `max_edge` (the shared edge becomes the diagonal and may be longer), by a greedy matching
+//!    that serves the triangles with the fewest partners first (`mesh2d::pair_triangles`). The
+//!    unpaired triangles' edges longer than `max_edge` are split at their midpoints and
+//!    steps 5-6 repeated until none is. (Splitting every long band edge before pairing, as
+//!    first written, ruled out `h x h` quads, whose diagonal is `1.41 h`.)
+//! 7. **Best of several grids.** Steps 4-6 run for the grid shifted by each of
+//!    [`GRID_PHASES`] along both axes and each of [`CLEARANCES`]; the mesh with the fewest
+//!    elements whose smallest angle reaches [`MIN_ANGLE_DEG`] is kept. Measured on issue 10's
+//!    two 256-gon disks at max edge 0.2: 313 elements (3.1x the ideal `area / h^2` squares),
+//!    smallest angle 13.8 degrees, with one grid, the 1% tolerance and pairing before
+//!    splitting; 192 (1.91x), 29.1 degrees with all of the above.
 //!
-//! Every element is planar and convex, its longest edge at most `max_edge` (the band triangles
-//! after step 5, grid cells by construction), counter-clockwise about the region's normal, and
+//! Every element is planar and convex, its longest edge at most `max_edge` (band elements
+//! after step 6, grid cells by construction), counter-clockwise about the region's normal, and
 //! the elements share their vertices (conforming: vertex interpolation has no cracks).
 //!
-//! Cost: O(n log n) in the region's boundary vertices plus elements (the CDT), per region.
+//! Cost: O(n log n) in the region's boundary vertices plus elements (the CDT), per region and
+//! grid tried (32 for a region wider than two cells both ways, one otherwise).
 //!
 //! Limits: only exact bit-equal shared vertices join surfaces (a T-vertex keeps them apart);
 //! contact lines and shadow boundaries do not refine the mesh (the contact-line correction of
@@ -48,17 +59,15 @@
 
 // `!(x > 0.0)` is meant: it rejects NaN as well, which `x <= 0.0` would let through.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
-// The node map is filled with a fallible insert between the lookup and the store.
-#![allow(clippy::map_entry)]
 
 use super::polygon::{self, Frame};
 use crate::geometry;
 use crate::scene::Scene;
 use glam::DVec3;
-use spade::{
-    AngleLimit, ConstrainedDelaunayTriangulation, Point2, RefinementParameters, Triangulation,
-};
 use std::collections::HashMap;
+
+mod mesh2d;
+use mesh2d::mesh_2d;
 
 /// Triangles with an angle under this (degrees) are slivers: their region is remeshed.
 pub const SLIVER_DEG: f64 = 15.0;
@@ -67,9 +76,11 @@ pub const GRID_EXCESS: f64 = 1.5;
 /// Smallest angle the band triangles are refined to (degrees).
 pub const MIN_ANGLE_DEG: f64 = 20.0;
 /// Angles a merged band quad may have (degrees).
-pub const QUAD_ANGLES_DEG: (f64, f64) = (50.0, 130.0);
-/// Clearance of the inner quads from the boundary, in units of `max_edge`.
-pub const CORE_CLEARANCE: f64 = 0.45;
+pub const QUAD_ANGLES_DEG: (f64, f64) = (45.0, 135.0);
+/// Clearances of the inner quads from the boundary tried, in units of `max_edge`.
+pub const CLEARANCES: [f64; 2] = [0.25, 0.45];
+/// Phases of the inner quads' grid tried along each axis, in cells (every pair is tried).
+pub const GRID_PHASES: [f64; 4] = [0.0, 0.25, 0.5, 0.75];
 
 /// Remeshing parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -77,7 +88,7 @@ pub struct RemeshParams {
     /// Longest element edge (scene units; infinite: as coarse as the shape allows).
     pub max_edge: f64,
     /// Boundary simplification tolerance, in units of `max_edge` (of the region's size when
-    /// `max_edge` is infinite). Default 0.01.
+    /// `max_edge` is infinite). Default 0.02.
     pub simplify: f64,
 }
 
@@ -86,7 +97,7 @@ impl RemeshParams {
     pub fn new(max_edge: f64) -> Self {
         RemeshParams {
             max_edge,
-            simplify: 0.01,
+            simplify: 0.02,
         }
     }
 }
@@ -568,323 +579,6 @@ fn is_convex2(lp: &[[f64; 2]]) -> bool {
 /// Meshes 2-D loops: inner grid quads, refined CDT band, merged band quads. Returns the points
 /// and the elements (counter-clockwise).
 #[allow(clippy::type_complexity)]
-fn mesh_2d(loops: &[Vec<[f64; 2]>], h: f64, size: f64) -> Option<(Vec<[f64; 2]>, Vec<Vec<u32>>)> {
-    let segs: Vec<([f64; 2], [f64; 2])> = loops
-        .iter()
-        .flat_map(|lp| (0..lp.len()).map(move |k| (lp[k], lp[(k + 1) % lp.len()])))
-        .collect();
-    // Inner quads: grid cells inside with clearance.
-    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    for q in loops.iter().flatten() {
-        for k in 0..2 {
-            lo[k] = lo[k].min(q[k]);
-            hi[k] = hi[k].max(q[k]);
-        }
-    }
-    let mut core: HashMap<(i64, i64), ()> = HashMap::new();
-    let mut origin = [0.0; 2];
-    if h.is_finite() && (hi[0] - lo[0]) > 2.0 * h && (hi[1] - lo[1]) > 2.0 * h {
-        let nx = ((hi[0] - lo[0]) / h).ceil();
-        let ny = ((hi[1] - lo[1]) / h).ceil();
-        if nx * ny <= 4e7 {
-            origin = [
-                (lo[0] + hi[0]) / 2.0 - nx * h / 2.0,
-                (lo[1] + hi[1]) / 2.0 - ny * h / 2.0,
-            ];
-            let (nx, ny) = (nx as i64, ny as i64);
-            let clear = CORE_CLEARANCE * h;
-            // Cells too close to some boundary segment.
-            let mut near: std::collections::HashSet<(i64, i64)> = Default::default();
-            for (a, b) in &segs {
-                let i0 = (((a[0].min(b[0]) - clear - origin[0]) / h).floor() as i64).max(0);
-                let i1 = (((a[0].max(b[0]) + clear - origin[0]) / h).floor() as i64).min(nx - 1);
-                let j0 = (((a[1].min(b[1]) - clear - origin[1]) / h).floor() as i64).max(0);
-                let j1 = (((a[1].max(b[1]) + clear - origin[1]) / h).floor() as i64).min(ny - 1);
-                for i in i0..=i1 {
-                    for j in j0..=j1 {
-                        let c0 = [origin[0] + i as f64 * h, origin[1] + j as f64 * h];
-                        if seg_box_dist(*a, *b, c0, h) < clear {
-                            near.insert((i, j));
-                        }
-                    }
-                }
-            }
-            for i in 0..nx {
-                for j in 0..ny {
-                    if near.contains(&(i, j)) {
-                        continue;
-                    }
-                    let c = [
-                        origin[0] + (i as f64 + 0.5) * h,
-                        origin[1] + (j as f64 + 0.5) * h,
-                    ];
-                    if polygon::inside(loops, c) {
-                        core.insert((i, j), ());
-                    }
-                }
-            }
-        }
-    }
-    let node = |i: i64, j: i64| [origin[0] + i as f64 * h, origin[1] + j as f64 * h];
-    let norm = |q: [f64; 2]| {
-        let f = |x: f64| if x.abs() < 1e-30 * size { 0.0 } else { x };
-        Point2::new(f(q[0]), f(q[1]))
-    };
-    let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
-        ConstrainedDelaunayTriangulation::new();
-    for lp in loops {
-        let hs: Vec<_> = lp
-            .iter()
-            .map(|q| cdt.insert(norm(*q)).ok())
-            .collect::<Option<_>>()?;
-        for k in 0..hs.len() {
-            let (a, b) = (hs[k], hs[(k + 1) % hs.len()]);
-            if a != b && !cdt.exists_constraint(a, b) {
-                cdt.try_add_constraint(a, b);
-            }
-        }
-    }
-    // Core outline: cell edges with a non-core cell on the other side.
-    let mut node_handle: HashMap<(i64, i64), spade::handles::FixedVertexHandle> = HashMap::new();
-    let mut cells: Vec<(i64, i64)> = core.keys().copied().collect();
-    cells.sort_unstable();
-    for &(i, j) in &cells {
-        for (di, dj, e0, e1) in [
-            (0, -1, (0, 0), (1, 0)),
-            (1, 0, (1, 0), (1, 1)),
-            (0, 1, (1, 1), (0, 1)),
-            (-1, 0, (0, 1), (0, 0)),
-        ] {
-            if core.contains_key(&(i + di, j + dj)) {
-                continue;
-            }
-            let mut h_of = |c: (i64, i64)| -> Option<spade::handles::FixedVertexHandle> {
-                if let Some(v) = node_handle.get(&c) {
-                    return Some(*v);
-                }
-                let v = cdt.insert(norm(node(c.0, c.1))).ok()?;
-                node_handle.insert(c, v);
-                Some(v)
-            };
-            let a = h_of((i + e0.0, j + e0.1))?;
-            let b = h_of((i + e1.0, j + e1.1))?;
-            if a != b && !cdt.exists_constraint(a, b) {
-                cdt.try_add_constraint(a, b);
-            }
-        }
-    }
-    // Interior grid nodes (not on the outline) of the core.
-    for &(i, j) in &cells {
-        for c in [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)] {
-            if !node_handle.contains_key(&c) {
-                let v = cdt.insert(norm(node(c.0, c.1))).ok()?;
-                node_handle.insert(c, v);
-            }
-        }
-    }
-    let in_core = |p: [f64; 2]| {
-        if core.is_empty() {
-            return false;
-        }
-        let i = ((p[0] - origin[0]) / h).floor() as i64;
-        let j = ((p[1] - origin[1]) / h).floor() as i64;
-        core.contains_key(&(i, j))
-    };
-    let band = |p: [f64; 2]| polygon::inside(loops, p) && !in_core(p);
-    let start_vertices = cdt.num_vertices();
-    let mut params = RefinementParameters::<f64>::new()
-        .with_angle_limit(AngleLimit::from_deg(MIN_ANGLE_DEG))
-        .keep_constraint_edges()
-        .exclude_outer_faces(true)
-        .with_max_additional_vertices(20 * start_vertices + 1000);
-    if h.is_finite() {
-        params = params
-            .with_max_allowed_area(0.5 * h * h)
-            .with_min_required_area(1e-6 * h * h);
-    }
-    cdt.refine(params);
-    // Split band edges longer than h at their midpoints until none is.
-    if h.is_finite() {
-        for _ in 0..40 {
-            let mut mids = Vec::new();
-            for face in cdt.inner_faces() {
-                let p = face.positions().map(|q| [q.x, q.y]);
-                let c = centroid3(p);
-                if !band(c) {
-                    continue;
-                }
-                for e in face.adjacent_edges() {
-                    let (a, b) = (e.from().position(), e.to().position());
-                    if ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt() > h * (1.0 + 1e-9)
-                        && !e.as_undirected().is_constraint_edge()
-                    {
-                        mids.push([(a.x + b.x) / 2.0, (a.y + b.y) / 2.0]);
-                    }
-                }
-            }
-            if mids.is_empty() {
-                break;
-            }
-            mids.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
-            mids.dedup();
-            if cdt.num_vertices() + mids.len() > 50 * start_vertices + 100_000 {
-                break;
-            }
-            for m in mids {
-                cdt.insert(norm(m)).ok()?;
-            }
-        }
-    }
-    // Output: every CDT vertex used by an element.
-    let mut index: HashMap<usize, u32> = HashMap::new();
-    let mut points: Vec<[f64; 2]> = Vec::new();
-    let mut id = |v: spade::handles::FixedVertexHandle, p: [f64; 2], points: &mut Vec<[f64; 2]>| {
-        *index.entry(v.index()).or_insert_with(|| {
-            points.push(p);
-            (points.len() - 1) as u32
-        })
-    };
-    let mut elements: Vec<Vec<u32>> = Vec::new();
-    for &(i, j) in &cells {
-        let q: Vec<u32> = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)]
-            .iter()
-            .map(|c| {
-                let v = node_handle[c];
-                let p = cdt.vertex(v).position();
-                id(v, [p.x, p.y], &mut points)
-            })
-            .collect();
-        elements.push(q);
-    }
-    // Band triangles, then pairs merged into quads.
-    let mut tris: Vec<[u32; 3]> = Vec::new();
-    let mut tri_of_face: HashMap<usize, usize> = HashMap::new();
-    for face in cdt.inner_faces() {
-        let p = face.positions().map(|q| [q.x, q.y]);
-        if !band(centroid3(p)) || tri_area(p[0], p[1], p[2]) <= 0.0 {
-            continue;
-        }
-        let vs = face.vertices();
-        let t = [0, 1, 2].map(|k| id(vs[k].fix(), p[k], &mut points));
-        tri_of_face.insert(face.fix().index(), tris.len());
-        tris.push(t);
-    }
-    let mut merged = vec![false; tris.len()];
-    let mut candidates: Vec<(f64, usize, usize, [u32; 4])> = Vec::new();
-    for face in cdt.inner_faces() {
-        let Some(&ta) = tri_of_face.get(&face.fix().index()) else {
-            continue;
-        };
-        for e in face.adjacent_edges() {
-            if e.as_undirected().is_constraint_edge() {
-                continue;
-            }
-            let Some(other) = e.rev().face().as_inner() else {
-                continue;
-            };
-            let Some(&tb) = tri_of_face.get(&other.fix().index()) else {
-                continue;
-            };
-            if tb <= ta {
-                continue;
-            }
-            // Quad: a -> (opposite in other) -> b -> (opposite in face), with e = a -> b.
-            let a = index[&e.from().fix().index()];
-            let b = index[&e.to().fix().index()];
-            let opp = |t: [u32; 3]| t.into_iter().find(|&v| v != a && v != b);
-            let (Some(c), Some(d)) = (opp(tris[ta]), opp(tris[tb])) else {
-                continue;
-            };
-            // Face (a, b, c) is CCW; the quad is a, d, b, c.
-            let q = [a, d, b, c];
-            if let Some(score) = quad_score(&q.map(|v| points[v as usize])) {
-                candidates.push((score, ta, tb, q));
-            }
-        }
-    }
-    candidates.sort_by(|x, y| x.0.total_cmp(&y.0));
-    for (_, ta, tb, q) in candidates {
-        if merged[ta] || merged[tb] {
-            continue;
-        }
-        merged[ta] = true;
-        merged[tb] = true;
-        elements.push(q.to_vec());
-    }
-    for (k, t) in tris.iter().enumerate() {
-        if !merged[k] {
-            elements.push(t.to_vec());
-        }
-    }
-    Some((points, elements))
-}
-
-fn centroid3(p: [[f64; 2]; 3]) -> [f64; 2] {
-    [
-        (p[0][0] + p[1][0] + p[2][0]) / 3.0,
-        (p[0][1] + p[1][1] + p[2][1]) / 3.0,
-    ]
-}
-
-/// Worst deviation of a quad's angles from 90 degrees, if it is convex with every angle in
-/// [`QUAD_ANGLES_DEG`].
-fn quad_score(q: &[[f64; 2]; 4]) -> Option<f64> {
-    let mut worst: f64 = 0.0;
-    for k in 0..4 {
-        let (a, b, c) = (q[(k + 3) % 4], q[k], q[(k + 1) % 4]);
-        let (u, v) = ([a[0] - b[0], a[1] - b[1]], [c[0] - b[0], c[1] - b[1]]);
-        // Convex (counter-clockwise): the turn a -> b -> c is to the left.
-        let turn = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0]);
-        if turn <= 0.0 {
-            return None;
-        }
-        let cos = (u[0] * v[0] + u[1] * v[1])
-            / ((u[0].hypot(u[1])) * (v[0].hypot(v[1]))).max(f64::MIN_POSITIVE);
-        let ang = cos.clamp(-1.0, 1.0).acos().to_degrees();
-        if ang < QUAD_ANGLES_DEG.0 || ang > QUAD_ANGLES_DEG.1 {
-            return None;
-        }
-        worst = worst.max((ang - 90.0).abs());
-    }
-    Some(worst)
-}
-
-/// Distance from segment `a b` to the axis-aligned square with lower corner `c0` and side `s`.
-fn seg_box_dist(a: [f64; 2], b: [f64; 2], c0: [f64; 2], s: f64) -> f64 {
-    let inside =
-        |p: [f64; 2]| p[0] >= c0[0] && p[0] <= c0[0] + s && p[1] >= c0[1] && p[1] <= c0[1] + s;
-    if inside(a) || inside(b) {
-        return 0.0;
-    }
-    let corners = [
-        c0,
-        [c0[0] + s, c0[1]],
-        [c0[0] + s, c0[1] + s],
-        [c0[0], c0[1] + s],
-    ];
-    let mut d = f64::INFINITY;
-    for k in 0..4 {
-        let (p, q) = (corners[k], corners[(k + 1) % 4]);
-        if segments_cross(a, b, p, q) {
-            return 0.0;
-        }
-        d = d
-            .min(seg_dist(p, a, b))
-            .min(seg_dist(a, p, q))
-            .min(seg_dist(b, p, q));
-    }
-    d
-}
-
-fn segments_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
-    let o = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
-        (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
-    };
-    let (d1, d2) = (o(c, d, a), o(c, d, b));
-    let (d3, d4) = (o(a, b, c), o(a, b, d));
-    (d1 > 0.0) != (d2 > 0.0) && (d3 > 0.0) != (d4 > 0.0)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -967,9 +661,9 @@ mod tests {
         let rm = mesh_region(&regions[0], RemeshParams::new(0.2)).unwrap();
         check_mesh(&rm, &regions[0], 0.2, 0.01);
         let ideal_quads = regions[0].area / 0.04;
-        // Measured 165 (3.3x the ideal squares): the issue's bar of 2x is not met yet.
+        // The issue's bar: at most 2x the ideal squares (measured 96, 1.91x).
         assert!(
-            (rm.elements.len() as f64) < 3.5 * ideal_quads,
+            (rm.elements.len() as f64) <= 2.0 * ideal_quads,
             "{} elements, ideal {ideal_quads}",
             rm.elements.len()
         );
