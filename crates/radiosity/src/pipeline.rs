@@ -406,7 +406,7 @@ fn solve_monte_carlo(
     };
     let emitters = Emitters::new(mesh);
     let mut solver: Box<dyn McRun + '_> = match opts.solver {
-        SolverKind::McShooting => Box::new(McShooting::shooting(system, &rays, p)?),
+        SolverKind::McShooting => Box::new(McShooting::shooting(system, &rays, &emitters, p)?),
         _ => Box::new(McGathering::gathering(system, &rays, &emitters, p)?),
     };
     let mut history = Vec::new();

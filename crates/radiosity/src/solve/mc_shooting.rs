@@ -6,7 +6,13 @@
 //! One batch (an independent unbiased estimate, combined with the others by
 //! [`super::monte_carlo::BatchMean`]):
 //!
-//! 1. Unshot power `dP_j = a_j E_j` (exposed area times emitted radiosity).
+//! 1. The emitters' shot, `a_j E_j` spread over the scene, by next-event estimation
+//!    ([`RayTransport::direct_irradiance`]: every element joins points of its own to points on
+//!    the emitters by shadow rays): the power each element receives straight from the lamps,
+//!    `a_i h_i`. Its unshot power is then `dP_i = rho_i a_i h_i`. (Shooting the emitters'
+//!    power by cosine rays instead, as the later steps do, hands the lamp's power out to
+//!    whatever its rays happen to hit: measured on the Cornell box at 10,000 elements, 49.5 M
+//!    rays for 2.35%, against 2% in 15.4 M with this first step.)
 //! 2. Every element gets rays in proportion to its unshot power: with a power quantum `q`,
 //!    `dP_j / q` rays in expectation, rounded by systematic sampling (one uniform offset for all
 //!    elements, so the total is exact to one ray and the rounding is unbiased). Each ray carries
@@ -19,15 +25,16 @@
 //!    no energy in expectation: the estimate is unbiased for the full Neumann series, with
 //!    no residual to add back.
 //!
-//! Then `b_i = e_i + rho_i (received_i / a_i)`, and the indirect irradiance (for rendering with
-//! direct light per pixel) is everything received after the first step, `/ a_i`.
+//! Then `b_i = e_i + rho_i (h_i + received_i / a_i)`, and the indirect irradiance (for
+//! rendering with direct light per pixel) is `received_i / a_i`.
 //!
-//! Parameters: [`MonteCarloParams`]; the quantum is chosen so that a batch casts about the rays
-//! the budget asks for (the batch's total is measured and the next quantum corrected).
-//! Cost: about `P_total / q` rays a batch, O(n) work per step besides; memory about 130 bytes an
-//! element. Error: receivers are not chosen, so small or dark elements get few hits and show
-//! more noise than large bright ones (their relative error is about `1 / sqrt(hits)`);
-//! [`super::mc_gathering`] gives every element its own rays.
+//! Parameters: [`MonteCarloParams`]; a batch of `N` rays spends [`DIRECT_SHARE`] of them on the
+//! direct light and the rest on shooting (the quantum is corrected batch by batch from the rays
+//! the last one cast). Cost: about `N` rays a batch, O(n) work per step besides; memory about
+//! 130 bytes an element. Error: the indirect light is not aimed at receivers, so small or dark
+//! elements get few hits of it and show more noise than large bright ones (relative error of
+//! their indirect light about `1 / sqrt(hits)`); [`super::mc_gathering`] gives every element
+//! its own rays for every bounce.
 
 use glam::DVec3;
 
@@ -35,14 +42,20 @@ use super::monte_carlo::{scalar, Estimator, McSolver, MonteCarloParams};
 use super::System;
 use crate::error::Result;
 use crate::sampling::{mix64, Rng};
-use crate::transport::stochastic::RayTransport;
+use crate::transport::stochastic::{Emitters, RayTransport};
 
 /// Steps of one batch at most (a batch ends long before: power falls by `rho` a step).
 const MAX_STEPS: usize = 100_000;
 
 /// Rays an element needs for a relative error of 1 (the budget's first guess; measured on the
-/// Cornell box at 10,000 elements: 2% with 38 M rays).
-const RAYS_PER_ELEMENT_GUESS: f64 = 1.5;
+/// Cornell box at 10,000 elements: an estimated 2.49% with 12 M rays, so 2% with about 19 M).
+const RAYS_PER_ELEMENT_GUESS: f64 = 0.75;
+
+/// The fraction of a batch's rays spent on the direct light (step 1). Measured on the Cornell
+/// box at 10,000 elements, 12 M rays, error against the exact solution: 0.08 -> 2.91%,
+/// 0.15 -> 2.82%, 0.25 -> 2.99%, 0.6 -> 3.97% (the direct light's control variate leaves little
+/// noise; the shot indirect light needs the rays).
+pub const DIRECT_SHARE: f64 = 0.15;
 
 /// Monte Carlo shooting: one batch a [`super::Solver::step`].
 pub type McShooting<'a> = McSolver<'a, Shooting<'a>>;
@@ -51,22 +64,24 @@ pub type McShooting<'a> = McSolver<'a, Shooting<'a>>;
 pub struct Shooting<'a> {
     system: System<'a>,
     rays: &'a RayTransport<'a>,
+    emitters: &'a Emitters,
     seed: u64,
-    /// Rays per unit of scalar power the last batch cast (to size the next quantum).
+    /// Rays per unit of scalar unshot power the last batch's shooting cast (to size the next
+    /// quantum).
     rays_per_power: f64,
-    emitted: f64,
 }
 
 impl<'a> McShooting<'a> {
-    /// A solver for `system` (areas are the exposed areas the ray transport was built with).
+    /// A solver for `system` (areas are the exposed areas the ray transport was built with);
+    /// `emitters` from the same mesh.
     pub fn shooting(
         system: System<'a>,
         rays: &'a RayTransport<'a>,
+        emitters: &'a Emitters,
         params: &MonteCarloParams,
     ) -> Result<Self> {
-        let emitted = scalar(system.emitted_power());
-        // A first guess of rays per unit of emitted power: the mean reflectance r makes the
-        // total shot power about emitted / (1 - r).
+        // A first guess of rays per unit of reflected power: the mean reflectance r makes the
+        // total shot power about reflected / (1 - r).
         let total_area: f64 = system.area.iter().sum();
         let mean_rho = if total_area > 0.0 {
             system
@@ -82,9 +97,9 @@ impl<'a> McShooting<'a> {
         let est = Shooting {
             system,
             rays,
+            emitters,
             seed: params.seed,
             rays_per_power: 1.0 / (1.0 - mean_rho).max(0.05),
-            emitted,
         };
         McSolver::new(est, system, rays.len(), params)
     }
@@ -102,21 +117,34 @@ impl Estimator for Shooting<'_> {
     fn batch(&mut self, index: usize, target: u64) -> (Vec<DVec3>, Vec<DVec3>, u64) {
         let sys = self.system;
         let n = sys.len();
-        let q = self.emitted * self.rays_per_power / target as f64;
-        let unshot: Vec<DVec3> = (0..n).map(|i| sys.area[i] * sys.emission[i]).collect();
+        let before = self.rays.rays_cast();
         let batch_key = mix64(self.seed ^ mix64(index as u64 + 1));
-        let shot = shoot_until_done(self.rays, sys, unshot, q, batch_key);
-        let b: Vec<DVec3> = (0..n)
-            .map(|i| sys.emission[i] + sys.rho[i] * shot.received[i] / sys.area[i])
+        // Step 1: the emitters' shot by next-event estimation.
+        let k = ((DIRECT_SHARE * target as f64 / n as f64).round() as u32).max(1);
+        let h = self.rays.direct_irradiance(self.emitters, k, batch_key);
+        let direct_rays = self.rays.rays_cast() - before;
+        let unshot: Vec<DVec3> = (0..n).map(|i| sys.area[i] * sys.rho[i] * h[i]).collect();
+        let reflected = scalar(unshot.iter().copied().sum());
+        let mut b: Vec<DVec3> = (0..n)
+            .map(|i| sys.emission[i] + sys.rho[i] * h[i])
             .collect();
-        let indirect: Vec<DVec3> = (0..n)
-            .map(|i| ((shot.received[i] - shot.first[i]) / sys.area[i]).max(DVec3::ZERO))
-            .collect();
-        // Correct the quantum for the next batch from what this one cast.
-        if shot.rays > 0 {
-            self.rays_per_power = shot.rays as f64 * q / self.emitted;
+        let mut indirect = vec![DVec3::ZERO; n];
+        let left = target.saturating_sub(direct_rays).max(1);
+        if reflected > 0.0 {
+            let q = reflected * self.rays_per_power / left as f64;
+            let key = mix64(batch_key ^ 0x0073_686f_6f74);
+            let shot = shoot_until_done(self.rays, sys, unshot, q, key);
+            for i in 0..n {
+                let g = shot.received[i] / sys.area[i];
+                b[i] += sys.rho[i] * g;
+                indirect[i] = g;
+            }
+            // Correct the quantum for the next batch from what this one cast.
+            if shot.rays > 0 {
+                self.rays_per_power = shot.rays as f64 * q / reflected;
+            }
         }
-        (b, indirect, shot.rays)
+        (b, indirect, self.rays.rays_cast() - before)
     }
 }
 
@@ -124,8 +152,6 @@ impl Estimator for Shooting<'_> {
 pub(crate) struct Shot {
     /// Power received by every element over all steps (before its reflectance).
     pub received: Vec<DVec3>,
-    /// Power received in the first step.
-    pub first: Vec<DVec3>,
     /// Rays cast.
     pub rays: u64,
 }
@@ -141,7 +167,6 @@ pub(crate) fn shoot_until_done(
 ) -> Shot {
     let n = sys.len();
     let mut received_total = vec![DVec3::ZERO; n];
-    let mut first = vec![DVec3::ZERO; n];
     let mut counts = vec![0u32; n];
     let mut carry = vec![DVec3::ZERO; n];
     let mut cast = 0u64;
@@ -175,14 +200,10 @@ pub(crate) fn shoot_until_done(
             let r = received[i];
             unshot[i] = sys.rho[i] * r;
             received_total[i] += r;
-            if step == 0 {
-                first[i] = r;
-            }
         }
     }
     Shot {
         received: received_total,
-        first,
         rays: cast,
     }
 }
