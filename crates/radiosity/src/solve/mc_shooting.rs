@@ -11,8 +11,9 @@
 //!    the emitters by shadow rays): the power each element receives straight from the lamps,
 //!    `a_i h_i`. Its unshot power is then `dP_i = rho_i a_i h_i`. (Shooting the emitters'
 //!    power by cosine rays instead, as the later steps do, hands the lamp's power out to
-//!    whatever its rays happen to hit: measured on the Cornell box at 10,000 elements, 49.5 M
-//!    rays for 2.35%, against 2% in 15.4 M with this first step.)
+//!    whatever its rays happen to hit: measured on the Cornell box at 10,000 elements with
+//!    `--tolerance 0.02`, 49.5 M rays and 7.80 s for 2.35% against the exact solution; with this
+//!    first step 19.5 M rays and 3.80 s for 2.24%.)
 //! 2. Every element gets rays in proportion to its unshot power: with a power quantum `q`,
 //!    `dP_j / q` rays in expectation, rounded by systematic sampling (one uniform offset for all
 //!    elements, so the total is exact to one ray and the rounding is unbiased). Each ray carries
