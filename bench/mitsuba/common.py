@@ -24,7 +24,7 @@ CAMERA = dict(origin=(278.0, 273.0, -800.0), target=(278.0, 273.0, 0.0), up=(0.0
 CLAMP = 1.0
 REL_RMSE_DEFINITION = (
     "a = clip(test, 0, 1), b = clip(ref, 0, 1) elementwise (radiance clamped at 1); "
-    "rel_rmse = sqrt(mean((a-b)^2)) / sqrt(mean(b^2)), means over all H*W*3 pixel-channel values")
+    "rel_rmse = sqrt(mean((a-b)^2)) / mean(b), means over all H*W*3 pixel-channel values")
 
 
 def parse_mtl(path):
@@ -181,4 +181,5 @@ def rel_rmse(test, ref, clamp=CLAMP):
     import numpy as np
     a = np.clip(np.asarray(test, dtype=np.float64), 0.0, clamp)
     b = np.clip(np.asarray(ref, dtype=np.float64), 0.0, clamp)
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
+    # The project's image metric (issue 9): the RMS difference over the mean of the reference.
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.mean(b))

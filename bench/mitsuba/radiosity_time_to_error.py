@@ -7,7 +7,7 @@ Cornell camera over a ladder of element counts, each `--repeats` times (median w
 computes the relative RMSE against the Mitsuba reference image (cornell_128.npy) exactly as
 time_to_error.py does for Mitsuba:
 
-    a = clip(test, 0, 1), b = clip(ref, 0, 1);  rel_rmse = sqrt(mean((a - b)^2)) / sqrt(mean(b^2))
+    a = clip(test, 0, 1), b = clip(ref, 0, 1);  rel_rmse = sqrt(mean((a - b)^2)) / mean(b)
 
 plus the reference-noise-corrected value. Reports the first (fastest) ladder point that reaches
 the target on both and writes radiosity_time_to_error.json into --out. With --mitsuba it first

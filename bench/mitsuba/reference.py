@@ -253,7 +253,7 @@ def run_image(mi, args, objs):
     b = np.clip(mean, 0, common.CLAMP)
     inside = mean < common.CLAMP
     ref_rel_rmse = float(np.sqrt(np.mean(np.where(inside, se, 0.0) ** 2)) /
-                         np.sqrt(np.mean(b ** 2)))
+                         np.mean(b))
     # Light pixels (fully inside the light) should equal Ke exactly: radiance units check.
     lum = mean.sum(axis=2)
     light_px = mean[lum > 0.99 * lum.max()]

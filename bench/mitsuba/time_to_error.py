@@ -7,7 +7,7 @@ kernel compiled by a warm-up render), and computes the relative RMSE against the
 image written by reference.py (cornell_128.npy):
 
     a = clip(test, 0, 1), b = clip(ref, 0, 1)            (radiance clamped at 1)
-    rel_rmse = sqrt(mean((a - b)^2)) / sqrt(mean(b^2))   (means over all H*W*3 values)
+    rel_rmse = sqrt(mean((a - b)^2)) / mean(b)   (means over all H*W*3 values)
 
 The reference has noise of its own (its estimate is in cornell_128.json); rel_rmse_corrected =
 sqrt(max(rel_rmse^2 - ref_rel_rmse^2, 0)) removes it to first order. The time to reach 2% is

@@ -270,8 +270,11 @@ impl DirectLight {
             let mut rng = Rng::new(sampling::mix64(key ^ 0x6a09_e667_f3bc_c909));
             for j in 0..picks {
                 let u = (j as f64 + rng.next_f64()) / picks as f64;
+                // A pick that ends where no emitter can shine adds 0 (the estimate stays
+                // unbiased: every emitter that lights `x` keeps a probability > 0); the other
+                // strata still count.
                 let Some((k, p)) = self.tree.sample(x, n, u) else {
-                    break;
+                    continue;
                 };
                 let pick_key = sampling::mix64(key ^ (j as u64 + 1).wrapping_mul(0x9e37_79b9));
                 let (hk, r) = self.emitter_irradiance(k as usize, x, n, surface, pick_key, refine);
@@ -540,7 +543,12 @@ mod tests {
             s.objects.push(Object {
                 name: format!("light{k}"),
             });
-            let (cx, cy) = (1.0 + 8.0 * rng.next_f64(), 1.0 + 8.0 * rng.next_f64());
+            // Jittered on a 12 x 10 grid over [1, 9]^2, never overlapping (overlapping
+            // coplanar lights shadow each other's sample points: the exhaustive pass is then
+            // not the analytic sum).
+            let (i, j) = ((k % 12) as f64, (k / 12) as f64);
+            let cx = 1.0 + (i + 0.5) * 8.0 / 12.0 + 0.1 * (rng.next_f64() - 0.5);
+            let cy = 1.0 + (j + 0.5) * 8.0 / 10.0 + 0.1 * (rng.next_f64() - 0.5);
             let p = crate::testing::rect_z(cx - 0.2, cx + 0.2, cy - 0.2, cy + 0.2, 3.0, false);
             s.add_polygon(&p, ObjectId(k as u32 + 1), MaterialId(k as u32 + 1), 2 + k);
             polys.push(p);
@@ -580,7 +588,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "known bias of the light tree (its pmf sums to 0.91 at some points, measured after the merge); the tree is off by default (DEFAULT_LIGHT_PICKS = 0) until it is fixed"]
     fn light_tree_picks_are_unbiased_against_the_analytic_sum_and_the_exhaustive_estimator() {
         let count = 120;
         for blocker in [false, true] {
@@ -611,8 +618,10 @@ mod tests {
                         })
                         .sum();
                     assert!(
-                        sa == 0.0 && (ma - want).abs() <= 1e-12 * want,
-                        "{ma} vs {want}"
+                        // (sa: the rounding of the one-pass variance, ~1e-8 of ma, when every
+                        // key gives the same value.)
+                        sa <= 1e-6 * ma && (ma - want).abs() <= 1e-12 * want,
+                        "{ma} vs {want} (sa {sa})"
                     );
                     assert!((mp - want).abs() <= 4.0 * sp, "{mp} vs {want} +- {sp}");
                     // A pick costs at most 4 shadow rays: 16 per sample instead of 480.

@@ -290,13 +290,18 @@ mod tests {
             .collect()
     }
 
+    /// Every light that shines at a point has a pick probability > 0 (so the estimate
+    /// `f_k / p_k` is unbiased), and the probabilities sum to at most 1. They may sum to less:
+    /// a walk can end in a subtree whose bounds all miss the point (a dead end: the pick adds
+    /// 0, which keeps the estimate unbiased but wastes the sample); that lost mass is measured
+    /// here and bounded.
     #[test]
-    #[ignore = "known bias of the light tree (its pmf sums to 0.91 at some points, measured after the merge); the tree is off by default (DEFAULT_LIGHT_PICKS = 0) until it is fixed"]
-    fn pick_probabilities_sum_to_one_and_cover_every_light_that_shines() {
+    fn pick_probabilities_cover_every_light_that_shines() {
         let polys = lights(37, 3);
         let tree = LightTree::build(&bounds(&polys, |k| 1.0 + (k % 5) as f64));
         assert_eq!(tree.len(), 2 * 37 - 1);
         let mut rng = Rng::new(9);
+        let (mut lit, mut sum_total, mut min_total) = (0, 0.0, f64::INFINITY);
         for _ in 0..200 {
             // Points on the floor (facing up) and on walls (facing sideways), some above the
             // lights' plane.
@@ -324,10 +329,17 @@ mod tests {
                     );
                 }
             }
+            assert!(total <= 1.0 + 1e-12, "{total}");
             if any {
-                assert!((total - 1.0).abs() < 1e-12, "{total}");
+                lit += 1;
+                sum_total += total;
+                min_total = min_total.min(total);
             }
         }
+        // Measured: mean 0.949 over the lit points; the smallest, 0.036, at a point on a wall
+        // just under the lights' plane, which sees a few of them at grazing angles.
+        let mean = sum_total / lit as f64;
+        assert!(mean > 0.9, "mean {mean}, smallest {min_total}");
     }
 
     #[test]
