@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Monte Carlo radiosity bars (issue 9), in one run, for BENCHMARKS.md.
 # Usage: bash bench/mc/run.sh [OUT_DIR] [PARTS]   (repository root; quiet machine; release build)
-#   PARTS: any of "error scale cornell10k cornell1m cornell1m16x" (default: all)
+#   PARTS: any of "error scale cornell10k cornell1m cornell1m16x cornell1mfixed" (default: all
+#   but cornell1mfixed)
 # Needs python3 with numpy and matplotlib: created here in bench/.venv-mc from PyPI.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -72,6 +73,19 @@ cornell1m16x)
   $BIN solve cornell --elements 1000000 --solver mc-gathering --rays $((16 * R)) --seed 99 \
     -o "$OUT/c1m_16x.json" --elements-out "$OUT/c1m_16x.npy" --stats "$OUT/c1m_16x.st.json" -q
   $PY bench/mc/plot.py cornell1m "$OUT"
+  ;;
+cornell1mfixed)
+  # Fixed-ray runs at 1M elements against one 4 G-ray reference (16x the largest run; ~17 min),
+  # per-element error with the mesh's areas (needs the Python package: scripts/test_python.sh).
+  [ -f "$OUT/c1m_ref.npy" ] || $BIN solve cornell --elements 1000000 --solver mc-gathering \
+    --rays 4000000000 --seed 99 -q -o "$OUT/c1m_ref.json" --elements-out "$OUT/c1m_ref.npy" \
+    --stats "$OUT/c1m_ref.st.json"
+  for r in 150000000 250000000; do
+    timed "$OUT/c1m_$r" $BIN solve cornell --elements 1000000 --solver mc-gathering --rays $r \
+      --seed 1 -q -o "$OUT/c1m_$r.json" --elements-out "$OUT/c1m_$r.npy" --stats "$OUT/c1m_$r.st.json"
+    cat "$OUT/c1m_$r.time"
+  done
+  target/python-venv/bin/python bench/mc/err_vs_ref.py 1000000 "$OUT/c1m_ref.npy" "$OUT"/c1m_[0-9]*.npy
   ;;
 *) echo "unknown part $part"; exit 2;;
 esac; done
