@@ -133,7 +133,15 @@ impl SolveRequest {
             // An explicit form-factor method means a form-factor solver.
             o.auto_solver = self.form_factors.is_none();
         } else {
-            o.solver = self.solver.parse::<SolverKind>()?;
+            o.solver = self.solver.parse::<SolverKind>().map_err(|e| match e {
+                // "auto" is a valid answer here too.
+                Error::UnknownName { kind, name, valid } => Error::UnknownName {
+                    kind,
+                    name,
+                    valid: format!("auto, {valid}"),
+                },
+                e => e,
+            })?;
         }
         if let Some(t) = self.tolerance {
             o.solve.tolerance = t;
