@@ -458,3 +458,48 @@ fn cornell_ply_export_parses_back() {
     }
     assert_eq!(listing(dir.path()), vec!["cornell.ply"]);
 }
+
+/// Light borders get `16 x edge_spp` samples whatever `spp` is: at `spp = edge_spp` they used
+/// to keep their `spp` (the second pass was skipped), so a bright lamp's border pixels were
+/// 16x noisier at 64 spp than at 16 (measured on the Cornell box at 128 x 128: 4.3% image
+/// error against Mitsuba at 64 spp, 1.8% at 16).
+#[test]
+fn light_borders_are_resampled_at_any_spp() {
+    let scene = testing::cornell_box();
+    let mesh = Mesh::subdivide(&scene, MeshParams::Coarse).unwrap();
+    let vis = vis_of(&mesh);
+    // A lamp 100x brighter than the walls.
+    let b: Vec<DVec3> = (0..mesh.len())
+        .map(|e| {
+            let o = &mesh.objects[mesh.object(ElementId::from(e)).index()].name;
+            DVec3::splat(if o == "light" { 50.0 * PI } else { 0.5 * PI })
+        })
+        .collect();
+    let img = |spp: u32| {
+        let params = RenderParams {
+            width: 24,
+            height: 24,
+            spp,
+            shading: Shading::Flat,
+            camera: cornell_camera(),
+            ..RenderParams::default()
+        };
+        render(&mesh, &vis, &b, &params, &NoProgress).unwrap()
+    };
+    let reference = img(4096);
+    let err = |spp: u32| {
+        let a = img(spp);
+        let mut sum = 0.0;
+        for y in 0..24 {
+            for x in 0..24 {
+                let (p, q) = (a.get(x, y), reference.get(x, y));
+                sum += (0..3).map(|c| (p[c] - q[c]).powi(2) as f64).sum::<f64>();
+            }
+        }
+        sum
+    };
+    let (e16, e64) = (err(16), err(64));
+    assert!(e16 > 0.0, "the lamp's border is in view");
+    // The same border samples either way (independent): equal in expectation; 16x before.
+    assert!(e64 < 2.0 * e16, "64 spp: {e64}, 16 spp: {e16}");
+}

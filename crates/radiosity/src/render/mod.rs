@@ -292,8 +292,13 @@ pub fn render_with(
     // with `edge_spp` stratified samples (`LIGHT_BORDER_FACTOR` times that next to an
     // emitter's border, where the contrast is largest). Looking at the neighbours catches thin
     // features that all of the pixel's own first samples missed.
+    // Each pass runs only where it takes more samples than the first pass did (with `spp` at or
+    // above `edge_spp`, light borders still get their `LIGHT_BORDER_FACTOR x edge_spp`: skipping
+    // them too left a 50x-bright lamp's border pixels at `spp` samples, measured 4.3% image
+    // error at 64 spp against 1.8% at 16).
     let edge_spp = params.edge_spp as usize;
-    if edge_spp > spp {
+    let border_spp = edge_spp * LIGHT_BORDER_FACTOR;
+    if edge_spp > spp || border_spp > spp {
         shadow_rays += img
             .data
             .par_iter_mut()
@@ -371,17 +376,20 @@ pub fn render_with(
                 // Near a light's border (an emitter and something else in the neighbourhood, or in
                 // the pixel's own edge samples) the pixel gets `LIGHT_BORDER_FACTOR` times more.
                 let (mut sum, mut light_border, mut cast) = (DVec3::ZERO, seen == 3, 0);
-                let mut count = edge_spp;
-                if !light_border {
+                let mut count = 0;
+                if !light_border && edge_spp > spp {
                     (sum, light_border, cast) = sample(edge_spp, spp);
+                    count = edge_spp;
                 }
-                if light_border {
-                    count = edge_spp * LIGHT_BORDER_FACTOR;
+                if light_border && border_spp > spp {
+                    count = border_spp;
                     let (s2, _, c2) = sample(count, spp + edge_spp);
                     sum = s2;
                     cast += c2;
                 }
-                *px = (sum / (count as f64 * PI)).as_vec3().to_array();
+                if count > 0 {
+                    *px = (sum / (count as f64 * PI)).as_vec3().to_array();
+                }
                 cast
             })
             .sum::<u64>();
