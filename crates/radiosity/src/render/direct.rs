@@ -37,8 +37,7 @@
 //! indirect term, as it is in the element solution.
 //!
 //! Many emitters (Kok & Jansen 1991 select sources per point; here by importance): with more
-//! emitting surfaces than `picks` (`--light-picks`; default [`DEFAULT_LIGHT_PICKS`] = 0, off:
-//! see its note on an open bias), a
+//! emitting surfaces than `picks` (`--light-picks`; default [`DEFAULT_LIGHT_PICKS`] = 8), a
 //! pixel sample does not visit every one: it draws `picks` stratified picks from a light tree
 //! ([`super::light_tree`]: power, distance and orientation bounds) and divides each emitter's
 //! term above by its pick probability, `H_direct ~= (1/P) sum_j E_kj F(x -> kj) V_kj / p(kj)`.
@@ -96,10 +95,12 @@ struct Emitter {
 }
 
 /// Emitting surfaces a pixel sample picks from the light tree by default (0: visit every one).
-/// Off until the bias measured on the 120-light room (BENCHMARKS.md, "Many lights": tiles of
-/// a wall near the camera read up to 37% low with 8 picks) is found; `--light-picks 8` turns
-/// picking on. Scenes with at most `picks` emitting surfaces visit every one anyway.
-pub const DEFAULT_LIGHT_PICKS: usize = 0;
+/// Scenes with at most this many emitting surfaces visit every one anyway. Measured on the
+/// 120-light room (`bench/many_lights`, 128 x 96 at 16 spp): image means within 0.005% of
+/// visiting every light, 16 x 16 tiles within 0.3%, render 31.8 s -> 15.7 s, 14x fewer shadow
+/// rays. (It was 0 while a pick that hit a dead end ended the pixel's remaining picks: tiles
+/// read up to 37% low.)
+pub const DEFAULT_LIGHT_PICKS: usize = 8;
 
 /// Everything the renderer needs to recompute direct light at pixel samples.
 pub struct DirectLight {
