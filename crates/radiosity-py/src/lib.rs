@@ -28,12 +28,9 @@ mod solution;
 
 /// The table of names the core accepts, as Python lists.
 fn names(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    use radiosity::{form_factor, io, options, pipeline, render, scene, solve};
+    use radiosity::{form_factor, io, options, pipeline, render, scene};
     let split = |s: &str| -> Vec<String> { s.split(", ").map(String::from).collect() };
-    // "auto" first: the default, which picks by mesh size (options::SolveRequest).
-    let mut solvers = vec!["auto"];
-    solvers.extend(solve::SolverKind::names());
-    m.add("SOLVERS", solvers)?;
+    m.add("SOLVERS", options::solver_names())?;
     m.add("FORM_FACTORS", form_factor::METHOD_NAMES.to_vec())?;
     m.add("QUALITIES", split(pipeline::Quality::NAMES))?;
     m.add("TONEMAPS", split(io::Tonemap::NAMES))?;

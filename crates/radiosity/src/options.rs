@@ -25,6 +25,14 @@ use crate::sampling::Sampler;
 use crate::scene::{Camera, Scene};
 use crate::solve::SolverKind;
 
+/// Every name `SolveRequest::solver` takes: `auto` (the default: picked by mesh size), then
+/// the solvers ([`SolverKind::names`]).
+pub fn solver_names() -> Vec<&'static str> {
+    let mut names = vec!["auto"];
+    names.extend(SolverKind::names());
+    names
+}
+
 /// Names of the hemicube rasterisations ([`Raster`]).
 pub const RASTER_NAMES: &[&str] = &["auto", "surfaces", "elements"];
 
@@ -134,11 +142,10 @@ impl SolveRequest {
             o.auto_solver = self.form_factors.is_none();
         } else {
             o.solver = self.solver.parse::<SolverKind>().map_err(|e| match e {
-                // "auto" is a valid answer here too.
-                Error::UnknownName { kind, name, valid } => Error::UnknownName {
+                Error::UnknownName { kind, name, .. } => Error::UnknownName {
                     kind,
                     name,
-                    valid: format!("auto, {valid}"),
+                    valid: solver_names().join(", "),
                 },
                 e => e,
             })?;

@@ -291,14 +291,14 @@ pub fn render_with(
     // one surface (a silhouette, a shadow-free border such as the light's edge) is resampled
     // with `edge_spp` stratified samples (`LIGHT_BORDER_FACTOR` times that next to an
     // emitter's border, where the contrast is largest). Looking at the neighbours catches thin
-    // features that all of the pixel's own first samples missed.
-    // Each pass runs only where it takes more samples than the first pass did (with `spp` at or
-    // above `edge_spp`, light borders still get their `LIGHT_BORDER_FACTOR x edge_spp`: skipping
-    // them too left a 50x-bright lamp's border pixels at `spp` samples, measured 4.3% image
-    // error at 64 spp against 1.8% at 16).
+    // features that all of the pixel's own first samples missed. Each pass runs only where it
+    // takes more samples than the first pass did: with `spp` at or above `edge_spp`, light
+    // borders still get their `LIGHT_BORDER_FACTOR x edge_spp` (skipping them too left a
+    // 50x-bright lamp's border pixels at `spp` samples: 4.3% image error at 64 spp against
+    // 1.8% at 16).
     let edge_spp = params.edge_spp as usize;
     let border_spp = edge_spp * LIGHT_BORDER_FACTOR;
-    if edge_spp > spp || border_spp > spp {
+    if border_spp > spp {
         shadow_rays += img
             .data
             .par_iter_mut()

@@ -1352,13 +1352,10 @@ mod tests {
 
     #[test]
     fn sides_2_faces_get_back_sides() {
-        let two = parse(
-            &format!("{SQUARE}f a b c d\n"),
-            "t.mgf",
-            &|_: &str, _: &str| None,
-            Options::default(),
-        )
-        .unwrap();
+        let read = |text: &str| {
+            parse(text, "t.mgf", &|_: &str, _: &str| None, Options::default()).unwrap()
+        };
+        let two = read(&format!("{SQUARE}f a b c d\n"));
         assert_eq!(two.surfaces.len(), 2);
         assert_eq!(
             two.twins,
@@ -1371,13 +1368,7 @@ mod tests {
             .warnings
             .iter()
             .any(|w| w.contains("1 back side(s) added")));
-        let one = parse(
-            &format!("{SQUARE}m m =\n sides 1\nf a b c d\n"),
-            "t.mgf",
-            &|_: &str, _: &str| None,
-            Options::default(),
-        )
-        .unwrap();
+        let one = read(&format!("{SQUARE}m m =\n sides 1\nf a b c d\n"));
         assert_eq!(one.surfaces.len(), 1);
         assert!(one.twins.is_empty());
     }

@@ -65,15 +65,11 @@ fn smallest_angle((points, elements): &Mesh2) -> f64 {
     for e in elements {
         let m = e.len();
         for k in 0..m {
-            let (a, b, c) = (
+            min = min.min(corner_deg(
                 points[e[(k + m - 1) % m] as usize],
                 points[e[k] as usize],
                 points[e[(k + 1) % m] as usize],
-            );
-            let (u, v) = ([a[0] - b[0], a[1] - b[1]], [c[0] - b[0], c[1] - b[1]]);
-            let cos = (u[0] * v[0] + u[1] * v[1])
-                / ((u[0].hypot(u[1])) * (v[0].hypot(v[1]))).max(f64::MIN_POSITIVE);
-            min = min.min(cos.clamp(-1.0, 1.0).acos().to_degrees());
+            ));
         }
     }
     min
@@ -446,21 +442,26 @@ fn centroid3(p: [[f64; 2]; 3]) -> [f64; 2] {
     ]
 }
 
+/// The angle at corner `b` between `b -> a` and `b -> c` (degrees).
+fn corner_deg(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
+    let (u, v) = ([a[0] - b[0], a[1] - b[1]], [c[0] - b[0], c[1] - b[1]]);
+    let cos = (u[0] * v[0] + u[1] * v[1])
+        / ((u[0].hypot(u[1])) * (v[0].hypot(v[1]))).max(f64::MIN_POSITIVE);
+    cos.clamp(-1.0, 1.0).acos().to_degrees()
+}
+
 /// Worst deviation of a quad's angles from 90 degrees, if it is convex with every angle in
 /// [`QUAD_ANGLES_DEG`].
 fn quad_score(q: &[[f64; 2]; 4]) -> Option<f64> {
     let mut worst: f64 = 0.0;
     for k in 0..4 {
         let (a, b, c) = (q[(k + 3) % 4], q[k], q[(k + 1) % 4]);
-        let (u, v) = ([a[0] - b[0], a[1] - b[1]], [c[0] - b[0], c[1] - b[1]]);
         // Convex (counter-clockwise): the turn a -> b -> c is to the left.
         let turn = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0]);
         if turn <= 0.0 {
             return None;
         }
-        let cos = (u[0] * v[0] + u[1] * v[1])
-            / ((u[0].hypot(u[1])) * (v[0].hypot(v[1]))).max(f64::MIN_POSITIVE);
-        let ang = cos.clamp(-1.0, 1.0).acos().to_degrees();
+        let ang = corner_deg(a, b, c);
         if ang < QUAD_ANGLES_DEG.0 || ang > QUAD_ANGLES_DEG.1 {
             return None;
         }
