@@ -94,6 +94,13 @@ pub fn is_convex(poly: &[DVec3]) -> bool {
 /// (Sutherland-Hodgman). `out` is cleared first.
 pub fn clip_to_halfspace(poly: &[DVec3], n: DVec3, d: f64, out: &mut Vec<DVec3>) {
     out.clear();
+    clip_to_halfspace_each(poly, n, d, |v| out.push(v));
+}
+
+/// [`clip_to_halfspace`] handing the clipped vertices, in order, to `emit` (for callers that
+/// keep them in a fixed buffer).
+#[inline]
+pub fn clip_to_halfspace_each(poly: &[DVec3], n: DVec3, d: f64, mut emit: impl FnMut(DVec3)) {
     let m = poly.len();
     for k in 0..m {
         let a = poly[k];
@@ -101,11 +108,11 @@ pub fn clip_to_halfspace(poly: &[DVec3], n: DVec3, d: f64, out: &mut Vec<DVec3>)
         let da = n.dot(a) - d;
         let db = n.dot(b) - d;
         if da >= 0.0 {
-            out.push(a);
+            emit(a);
         }
         if (da >= 0.0) != (db >= 0.0) {
             let t = da / (da - db);
-            out.push(a + t * (b - a));
+            emit(a + t * (b - a));
         }
     }
 }

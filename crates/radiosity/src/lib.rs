@@ -50,6 +50,7 @@ pub mod progress;
 pub mod render;
 pub mod sampling;
 pub mod scene;
+pub mod simd;
 pub mod solve;
 pub mod testing;
 pub mod thermal;

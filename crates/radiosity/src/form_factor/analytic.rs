@@ -246,9 +246,57 @@ pub fn form_factor(p: &[DVec3], q: &[DVec3]) -> f64 {
     }
 }
 
+/// `atan2(y, x)` for `y >= 0` (an angle in `[0, pi]`) within `3e-14` of libm's: one division,
+/// the octant reduction and `tan(pi / 8)` split, then a degree-8 polynomial in `w^2` for
+/// `atan(w) / w` on `|w| <= tan(pi / 8)` (least squares on Chebyshev nodes). Measured: libm's
+/// `atan2` was 3.4% of an `mc-shooting` run at 10,000 elements (three calls per direct-light
+/// sample). NaN in, NaN out.
+#[inline]
+pub fn atan2_nonneg(y: f64, x: f64) -> f64 {
+    const TAN_PI_8: f64 = 0.414_213_562_373_095_03;
+    const C: [f64; 9] = [
+        1.0,
+        -0.333_333_333_308_717_1,
+        0.199_999_996_131_903_25,
+        -0.142_856_908_084_927_38,
+        0.111_103_938_105_231_36,
+        -0.090_785_005_953_411_92,
+        0.075_644_483_820_097_57,
+        -0.058_771_687_049_676_88,
+        0.030_701_135_875_130_788,
+    ];
+    let ax = x.abs();
+    // atan(num / den) with num <= den, in [0, pi / 4].
+    let steep = y > ax;
+    let (num, den) = if steep { (ax, y) } else { (y, ax) };
+    let split = num > TAN_PI_8 * den;
+    let (w, base) = if split {
+        ((num - den) / (num + den), PI / 4.0)
+    } else {
+        (num / den, 0.0)
+    };
+    if den == 0.0 {
+        // y = x = 0 (atan2 gives 0 or pi by the sign of x).
+        return if x.is_sign_negative() { PI } else { 0.0 };
+    }
+    let z = w * w;
+    let mut p = C[8];
+    for &c in C[..8].iter().rev() {
+        p = p * z + c;
+    }
+    let a = base + w * p;
+    let a = if steep { PI / 2.0 - a } else { a };
+    if x < 0.0 {
+        PI - a
+    } else {
+        a
+    }
+}
+
 /// Form factor from a differential area at `x` with normal `n` (any length) to the convex
 /// polygon `q`, unoccluded: 0 when `x` is not in front of `q`; `q` is clipped to the half-space
 /// in front of `x`.
+#[inline]
 pub fn point_to_polygon(x: DVec3, n: DVec3, q: &[DVec3]) -> f64 {
     let n = n.normalize_or_zero();
     let nq = geometry::normal(q);
@@ -261,7 +309,6 @@ pub fn point_to_polygon(x: DVec3, n: DVec3, q: &[DVec3]) -> f64 {
     if nq.dot(x - cq) <= tol {
         return 0.0;
     }
-    let mut clipped = Vec::with_capacity(q.len() + 1);
     let (mut dmin, mut dmax) = (f64::INFINITY, f64::NEG_INFINITY);
     for y in q {
         let d = n.dot(*y - x);
@@ -271,11 +318,22 @@ pub fn point_to_polygon(x: DVec3, n: DVec3, q: &[DVec3]) -> f64 {
     if dmax <= 0.0 {
         return 0.0;
     }
-    let poly: &[DVec3] = if dmin < 0.0 {
+    // Clipped on the stack when small (this runs once per direct-light sample).
+    let mut clipped = Vec::new();
+    let mut small = [DVec3::ZERO; 16];
+    let poly: &[DVec3] = if dmin >= 0.0 {
+        q
+    } else if 2 * q.len() <= small.len() {
+        // Each edge gives at most two vertices.
+        let mut m = 0;
+        geometry::clip_to_halfspace_each(q, n, n.dot(x), |v| {
+            small[m] = v;
+            m += 1;
+        });
+        &small[..m]
+    } else {
         geometry::clip_to_halfspace(q, n, n.dot(x), &mut clipped);
         &clipped
-    } else {
-        q
     };
     let m = poly.len();
     if m < 3 {
@@ -288,7 +346,7 @@ pub fn point_to_polygon(x: DVec3, n: DVec3, q: &[DVec3]) -> f64 {
         let c = r0.cross(r1);
         let cl = c.length();
         if cl > 0.0 {
-            s += cl.atan2(r0.dot(r1)) * n.dot(c) / cl;
+            s += atan2_nonneg(cl, r0.dot(r1)) * n.dot(c) / cl;
         }
     }
     (-s / (2.0 * PI)).max(0.0)
@@ -297,6 +355,31 @@ pub fn point_to_polygon(x: DVec3, n: DVec3, q: &[DVec3]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn atan2_nonneg_matches_libm() {
+        let mut rng = crate::sampling::Rng::new(11);
+        for k in 0..200_000 {
+            // Both signs of x, magnitudes over many decades, exact octant borders.
+            let (y, x) = match k % 4 {
+                0 => (rng.next_f64(), 2.0 * rng.next_f64() - 1.0),
+                1 => {
+                    let s = 10f64.powf(12.0 * rng.next_f64() - 6.0);
+                    (rng.next_f64() * s, (2.0 * rng.next_f64() - 1.0) / s)
+                }
+                2 => {
+                    let v = rng.next_f64();
+                    (v, if k % 8 == 2 { v } else { -v })
+                }
+                _ => (0.0, 2.0 * rng.next_f64() - 1.0),
+            };
+            let (a, b) = (atan2_nonneg(y, x), y.atan2(x));
+            assert!((a - b).abs() <= 3e-14, "atan2({y}, {x}): {a} vs {b}");
+        }
+        assert_eq!(atan2_nonneg(0.0, 0.0), 0.0);
+        assert_eq!(atan2_nonneg(0.0, -0.0), PI);
+        assert!(atan2_nonneg(f64::NAN, 1.0).is_nan());
+    }
     use crate::testing::rect_z;
 
     /// Small deterministic generator (xorshift64*).

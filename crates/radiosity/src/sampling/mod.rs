@@ -43,7 +43,7 @@ impl Rng {
 /// Point of a triangle or (convex, planar) quad at unit-square coordinates (u, v): bilinear for
 /// quads, the area-preserving square-to-triangle map for triangles. Uniform (u, v) gives points
 /// uniform in area for triangles and parallelograms.
-#[inline]
+#[inline(always)]
 pub fn point_on_polygon(v: &[DVec3], u: f64, w: f64) -> DVec3 {
     if v.len() == 4 {
         (1.0 - u) * (1.0 - w) * v[0] + u * (1.0 - w) * v[1] + u * w * v[2] + (1.0 - u) * w * v[3]

@@ -92,6 +92,48 @@ const fn tables() -> [[[u32; 256]; 4]; 4] {
     t
 }
 
+/// [`TABLES`] in the bit-reversed domain: `TABLES_REV[d][b][x]` is the XOR of
+/// `reverse(v_(31 - 8 b - k))` over the bits `k` of `x`, so that for `i = reverse(j)`,
+/// `reverse(sobol(i, d))` is four lookups on the bytes of `j`. Owen scrambling works on reversed
+/// bits (`reverse(hash(reverse(x)))`); keeping the scrambled index and the coordinates reversed
+/// between the steps needs 5 bit reversals a 4D point instead of 10 (measured: the point was
+/// 13% of an `mc-shooting` run at 10,000 elements).
+static TABLES_REV: [[[u32; 256]; 4]; 4] = tables_rev();
+
+const fn tables_rev() -> [[[u32; 256]; 4]; 4] {
+    let mut t = [[[0u32; 256]; 4]; 4];
+    let mut d = 0;
+    while d < 4 {
+        let mut b = 0;
+        while b < 4 {
+            let mut x = 0;
+            while x < 256 {
+                let mut v = 0u32;
+                let mut k = 0;
+                while k < 8 {
+                    if (x >> k) & 1 == 1 {
+                        v ^= DIRECTIONS[d][31 - (8 * b + k)].reverse_bits();
+                    }
+                    k += 1;
+                }
+                t[d][b][x] = v;
+                x += 1;
+            }
+            b += 1;
+        }
+        d += 1;
+    }
+    t
+}
+
+/// `reverse(sobol(reverse(j), dim))`.
+#[inline]
+fn sobol_rev(j: u32, dim: usize) -> u32 {
+    let t = &TABLES_REV[dim];
+    let j = j as usize;
+    t[0][j & 255] ^ t[1][(j >> 8) & 255] ^ t[2][(j >> 16) & 255] ^ t[3][j >> 24]
+}
+
 /// The unscrambled Sobol coordinate of point `index` in dimension `dim` (0-3).
 #[inline]
 pub fn sobol(index: u32, dim: usize) -> u32 {
@@ -200,7 +242,7 @@ pub struct Sequence {
 
 impl Sequence {
     /// Point `index` of the sequence, in `[0, 1)^4`.
-    #[inline]
+    #[inline(always)]
     pub fn point(&self, index: u32) -> [f64; 4] {
         match self.kind {
             Sampler::Random => {
@@ -210,14 +252,14 @@ impl Sequence {
                 [r.next_f64(), r.next_f64(), r.next_f64(), r.next_f64()]
             }
             Sampler::Sobol => {
-                let i = owen_scramble(index, self.seeds[0]);
+                // `owen_scramble(sobol(owen_scramble(index, s0), d), s_d)`, reversals
+                // cancelled (see `TABLES_REV`).
                 let s = &self.seeds;
-                [
-                    owen_scramble(sobol(i, 0), s[1]) as f64 * INV_2_32,
-                    owen_scramble(sobol(i, 1), s[2]) as f64 * INV_2_32,
-                    owen_scramble(sobol(i, 2), s[3]) as f64 * INV_2_32,
-                    owen_scramble(sobol(i, 3), s[4]) as f64 * INV_2_32,
-                ]
+                let j = laine_karras(index.reverse_bits(), s[0]);
+                let c = |d: usize| {
+                    laine_karras(sobol_rev(j, d), s[d + 1]).reverse_bits() as f64 * INV_2_32
+                };
+                [c(0), c(1), c(2), c(3)]
             }
         }
     }
@@ -272,6 +314,25 @@ mod tests {
             let i = r.next_u64() as u32;
             for d in 0..4 {
                 assert_eq!(sobol(i, d), sobol_loop(i, d));
+            }
+        }
+    }
+
+    /// The reversed-domain point equals the plain composition of scrambles.
+    #[test]
+    fn reversed_tables_give_the_plain_scrambled_points() {
+        let mut r = Rng::new(9);
+        for _ in 0..10_000 {
+            let (j, seed) = (r.next_u64() as u32, r.next_u64() as u32);
+            for d in 0..4 {
+                assert_eq!(sobol_rev(j, d), sobol(j.reverse_bits(), d).reverse_bits());
+            }
+            let seq = Sampler::Sobol.sequence(seed as u64);
+            let p = seq.point(j);
+            let i = owen_scramble(j, seq.seeds[0]);
+            for d in 0..4 {
+                let want = owen_scramble(sobol(i, d), seq.seeds[d + 1]) as f64 * INV_2_32;
+                assert_eq!(p[d], want);
             }
         }
     }

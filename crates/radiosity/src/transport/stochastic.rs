@@ -40,7 +40,7 @@ use crate::form_factor::analytic;
 use crate::geometry;
 use crate::ids::{ElementId, SurfaceId};
 use crate::mesh::{Locator, Mesh};
-use crate::sampling::{self, mix64, Rng, Sampler};
+use crate::sampling::{self, mix64, Rng, Sampler, Sequence};
 use crate::visibility::{Ray, Visibility};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -91,15 +91,36 @@ pub fn cosine_direction(n: DVec3, t: DVec3, s: DVec3, u: f64, v: f64) -> DVec3 {
 fn concentric_disc(u: f64, v: f64) -> (f64, f64) {
     let a = 2.0 * u - 1.0;
     let b = 2.0 * v - 1.0;
-    if a == 0.0 && b == 0.0 {
+    // Selects instead of branches: which case holds is a coin flip per ray.
+    let big = a * a > b * b;
+    let (r, num) = if big { (a, b) } else { (b, a) };
+    if r == 0.0 {
         return (0.0, 0.0);
     }
-    let (r, phi) = if a * a > b * b {
-        (a, (PI / 4.0) * (b / a))
-    } else {
-        (b, PI / 2.0 - (PI / 4.0) * (a / b))
-    };
-    (r * phi.cos(), r * phi.sin())
+    let (sin, cos) = sin_cos_octant((PI / 4.0) * (num / r));
+    // In the second case the angle is pi/2 - x: cos and sin swap.
+    let (c, s) = if big { (cos, sin) } else { (sin, cos) };
+    (r * c, r * s)
+}
+
+/// `(sin x, cos x)` for `|x| <= pi / 4` by their Taylor polynomials to `x^11` and `x^12`
+/// (truncation below `2e-9` relative there, far under the `f32` the rays are cast in). The
+/// concentric map's angle always lies in one octant; measured: libm's `sin_cos` was 7% of an
+/// `mc-shooting` run at 10,000 elements.
+#[inline]
+fn sin_cos_octant(x: f64) -> (f64, f64) {
+    let x2 = x * x;
+    let sin = x
+        * (1.0
+            + x2 * (-1.0 / 6.0
+                + x2 * (1.0 / 120.0
+                    + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362_880.0 - x2 / 39_916_800.0)))));
+    let cos = 1.0
+        + x2 * (-0.5
+            + x2 * (1.0 / 24.0
+                + x2 * (-1.0 / 720.0
+                    + x2 * (1.0 / 40_320.0 + x2 * (-1.0 / 3_628_800.0 + x2 / 479_001_600.0)))));
+    (sin, cos)
 }
 
 /// The emitters of a mesh as triangles, chosen in proportion to their emitted power.
@@ -329,7 +350,7 @@ impl<'a> RayTransport<'a> {
     }
 
     /// The element a cosine ray from `o` lands on (front side), for the 4D point `p`.
-    #[inline]
+    #[inline(always)]
     fn trace(&self, o: &Origin, p: [f64; 4]) -> u32 {
         let x = sampling::point_on_polygon(&o.v[..o.len], p[0], p[1]) + o.lift * o.n;
         let d = cosine_direction(o.n, o.t, o.s, p[2], p[3]);
@@ -409,9 +430,14 @@ impl<'a> RayTransport<'a> {
                 .for_each(|(out, &(j, k0, _))| {
                     let seq = self.sampler.sequence(mix64(key ^ j as u64));
                     let origin = self.origin(j as usize);
-                    for (r, o) in out.iter_mut().enumerate() {
-                        *o = self.trace(&origin, seq.point(k0 + r as u32));
-                    }
+                    crate::simd::run(
+                        #[inline(always)]
+                        || {
+                            for (r, o) in out.iter_mut().enumerate() {
+                                *o = self.trace(&origin, seq.point(k0 + r as u32));
+                            }
+                        },
+                    );
                 });
             for (&(j, _, m), &off) in block.iter().zip(&offsets) {
                 let c = carry[j as usize] * self.inv_exposed[j as usize];
@@ -459,13 +485,19 @@ impl<'a> RayTransport<'a> {
                 }
                 let seq = self.sampler.sequence(mix64(key ^ i as u64));
                 let origin = self.origin(i);
-                let mut sum = DVec3::ZERO;
-                for r in 0..ki {
-                    let h = self.trace(&origin, seq.point(r));
-                    if h != NONE {
-                        sum += value[h as usize];
-                    }
-                }
+                let sum = crate::simd::run(
+                    #[inline(always)]
+                    || {
+                        let mut sum = DVec3::ZERO;
+                        for r in 0..ki {
+                            let h = self.trace(&origin, seq.point(r));
+                            if h != NONE {
+                                sum += value[h as usize];
+                            }
+                        }
+                        sum
+                    },
+                );
                 cast.fetch_add(ki as u64, Ordering::Relaxed);
                 sum * (self.inv_exposed[i] / kw)
             })
@@ -500,46 +532,65 @@ impl<'a> RayTransport<'a> {
                 let poly = self.mesh.polygon(ElementId(i as u32));
                 let n_i = self.mesh.normal[i];
                 let surface = self.mesh.occluder(ElementId(i as u32));
-                let mut sum = DVec3::ZERO;
-                for r in 0..k {
-                    let p = seq.point(r);
-                    let x = sampling::point_on_polygon(poly.vertices(), p[0], p[1]);
-                    // Dimension 2 picks the triangle and is reused, rescaled, for the point.
-                    let u = p[2] * emitters.total;
-                    let idx = emitters
-                        .cdf
-                        .partition_point(|&c| c <= u)
-                        .min(emitters.tris.len() - 1);
-                    let tri = &emitters.tris[idx];
-                    let f = analytic::point_to_polygon(x, n_i, &tri.v);
-                    if f <= 0.0 {
-                        continue;
-                    }
-                    let lo = if idx == 0 { 0.0 } else { emitters.cdf[idx - 1] };
-                    let u2 = ((u - lo) / (emitters.cdf[idx] - lo)).clamp(0.0, 1.0 - f64::EPSILON);
-                    let y = sampling::point_on_polygon(&tri.v, u2, p[3]);
-                    let d = y - x;
-                    let r2 = d.length_squared();
-                    let (cos_x, cos_y) = (n_i.dot(d), -tri.normal.dot(d));
-                    let mut v = f;
-                    if r2 > 0.0
-                        && cos_x > 0.0
-                        && cos_y > 0.0
-                        && self.vis.occluded(
-                            &Ray::segment(x, y),
-                            [surface, self.mesh.surface_occluder(tri.surface)],
-                        )
-                    {
-                        v -= cos_x * cos_y / (r2 * r2) / PI * tri.area;
-                    }
-                    // The triangle was picked with probability area * mean(E) / total.
-                    sum += tri.e * (v * emitters.total / (tri.e_mean * tri.area));
-                }
+                let sum = crate::simd::run(
+                    #[inline(always)]
+                    || self.direct_samples(emitters, &seq, poly.vertices(), n_i, surface, k),
+                );
                 (sum * (self.inv_exposed[i] / k as f64)).max(DVec3::ZERO)
             })
             .collect();
         self.rays.fetch_add(cast.into_inner(), Ordering::Relaxed);
         out
+    }
+
+    /// The sum of `k` samples of [`RayTransport::direct_irradiance`] at points of polygon `poly`
+    /// (normal `n_i`, occluder id `surface`).
+    #[inline(always)]
+    fn direct_samples(
+        &self,
+        emitters: &Emitters,
+        seq: &Sequence,
+        poly: &[DVec3],
+        n_i: DVec3,
+        surface: u32,
+        k: u32,
+    ) -> DVec3 {
+        let mut sum = DVec3::ZERO;
+        for r in 0..k {
+            let p = seq.point(r);
+            let x = sampling::point_on_polygon(poly, p[0], p[1]);
+            // Dimension 2 picks the triangle and is reused, rescaled, for the point.
+            let u = p[2] * emitters.total;
+            let idx = emitters
+                .cdf
+                .partition_point(|&c| c <= u)
+                .min(emitters.tris.len() - 1);
+            let tri = &emitters.tris[idx];
+            let f = analytic::point_to_polygon(x, n_i, &tri.v);
+            if f <= 0.0 {
+                continue;
+            }
+            let lo = if idx == 0 { 0.0 } else { emitters.cdf[idx - 1] };
+            let u2 = ((u - lo) / (emitters.cdf[idx] - lo)).clamp(0.0, 1.0 - f64::EPSILON);
+            let y = sampling::point_on_polygon(&tri.v, u2, p[3]);
+            let d = y - x;
+            let r2 = d.length_squared();
+            let (cos_x, cos_y) = (n_i.dot(d), -tri.normal.dot(d));
+            let mut v = f;
+            if r2 > 0.0
+                && cos_x > 0.0
+                && cos_y > 0.0
+                && self.vis.occluded(
+                    &Ray::segment(x, y),
+                    [surface, self.mesh.surface_occluder(tri.surface)],
+                )
+            {
+                v -= cos_x * cos_y / (r2 * r2) / PI * tri.area;
+            }
+            // The triangle was picked with probability area * mean(E) / total.
+            sum += tri.e * (v * emitters.total / (tri.e_mean * tri.area));
+        }
+        sum
     }
 }
 
@@ -548,6 +599,34 @@ mod tests {
     use super::*;
     use crate::mesh::MeshParams;
     use crate::testing;
+
+    /// The octant polynomials agree with libm, and the concentric map with its polar form.
+    #[test]
+    fn octant_sin_cos_matches_libm() {
+        for k in 0..=2000 {
+            let x = (k as f64 / 1000.0 - 1.0) * PI / 4.0;
+            let (s, c) = sin_cos_octant(x);
+            assert!(
+                (s - x.sin()).abs() < 2e-9 && (c - x.cos()).abs() < 2e-9,
+                "{x}"
+            );
+        }
+        for k in 0..=64 {
+            for l in 0..=64 {
+                let (u, v) = (k as f64 / 64.0, l as f64 / 64.0);
+                let (x, y) = concentric_disc(u, v);
+                let (a, b) = (2.0 * u - 1.0, 2.0 * v - 1.0);
+                let (r, phi) = if a * a > b * b {
+                    (a, (PI / 4.0) * (b / a))
+                } else if b != 0.0 {
+                    (b, PI / 2.0 - (PI / 4.0) * (a / b))
+                } else {
+                    (0.0, 0.0)
+                };
+                assert!((x - r * phi.cos()).abs() < 2e-9 && (y - r * phi.sin()).abs() < 2e-9);
+            }
+        }
+    }
 
     fn surface_vis(mesh: &Mesh) -> Visibility {
         let (t, ids) = mesh.surface_triangles();

@@ -365,6 +365,7 @@ impl Bvh {
         self.occluded_inline::<false>(r, ignore)
     }
 
+    #[inline(always)]
     pub fn closest(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
         #[cfg(target_arch = "x86_64")]
         if self.simd {

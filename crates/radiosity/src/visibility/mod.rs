@@ -107,6 +107,7 @@ impl Visibility {
     }
 
     /// The nearest triangle whose id is not `ignore`, hit at a parameter in `(0, tmax)`.
+    #[inline(always)]
     pub fn closest_hit(&self, ray: &Ray, ignore: u32) -> Option<Hit> {
         let r = tri::PreparedRay::new(ray.origin, ray.dir, ray.tmax);
         self.bvh.closest(&r, ignore).map(|h| self.hit(h))
@@ -499,6 +500,32 @@ mod tests {
         one.collect_in_convex(&[DVec4::new(0.0, 0.0, 1.0, 0.0)], [NO_ID; 2], &mut out);
         assert_eq!(out, vec![0], "touching the plane z >= 0 counts");
         assert!(!one.any_in_convex(&[DVec4::new(0.0, 0.0, 1.0, -1e-9)], [NO_ID; 2]));
+    }
+
+    /// The Monte Carlo workload: in a closed box every cosine ray hits another surface (never
+    /// its own), leaves the front of its element, and `cos` averages 2/3 (a cosine-distributed
+    /// direction has `E[cos] = 2/3`).
+    #[test]
+    fn cosine_rays_in_a_closed_box_all_hit_other_surfaces() {
+        let scene = crate::testing::closed_box(DVec3::new(1.0, 2.0, 1.5), 0.5, 0.0);
+        let mesh = crate::Mesh::subdivide(&scene, crate::MeshParams::Elements(200)).expect("mesh");
+        let (st, sid) = mesh.surface_triangles();
+        let vis = Visibility::build(&st, &sid);
+        let (rays, ignore) = super::workloads::cosine_rays(&mesh, 64, 1);
+        assert_eq!(rays.len(), 64 * mesh.len());
+        let mut cos_sum = 0.0;
+        for (k, (r, &ig)) in rays.iter().zip(&ignore).enumerate() {
+            let e = k / 64;
+            let c = mesh.normal[e].dot(r.dir.as_dvec3());
+            assert!(c >= 0.0, "ray {k} leaves the back of element {e}");
+            cos_sum += c;
+            let h = vis
+                .closest_hit(r, ig)
+                .expect("a closed box catches every ray");
+            assert_ne!(h.id, ig);
+        }
+        let mean = cos_sum / rays.len() as f64;
+        assert!((mean - 2.0 / 3.0).abs() < 0.005, "{mean}");
     }
 
     #[test]

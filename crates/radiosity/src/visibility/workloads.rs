@@ -7,6 +7,7 @@
 //!   sphere), directions uniform on the sphere, `tmax` infinite.
 //! - [`shadow_rays`]: segments between two random points on two random distinct elements of a
 //!   mesh, with the two elements' ids and surfaces' ids to ignore.
+//! - [`cosine_rays`]: what Monte Carlo radiosity casts, bundles of cosine rays per element.
 
 use super::Ray;
 use crate::mesh::Mesh;
@@ -179,6 +180,37 @@ pub fn shadow_rays(mesh: &Mesh, n: usize, seed: u64) -> (Vec<Ray>, Vec<[u32; 2]>
         surfs.push([mesh.surface[a].0, mesh.surface[b].0]);
     }
     (rays, elems, surfs)
+}
+
+/// The rays Monte Carlo radiosity casts: `per_element` cosine-distributed rays from uniform
+/// points of every element in turn (consecutive rays leave the same element, as in
+/// [`crate::transport::stochastic::RayTransport::gather`]), from scrambled Sobol points, each
+/// ignoring its element's surface (ids = [`Mesh::occluder`]); unbounded. The rays and the ids
+/// to ignore.
+pub fn cosine_rays(mesh: &Mesh, per_element: u32, seed: u64) -> (Vec<Ray>, Vec<u32>) {
+    use crate::sampling::{mix64, point_on_polygon, Sampler};
+    use crate::transport::stochastic::cosine_direction;
+    let mut rays = Vec::with_capacity(mesh.len() * per_element as usize);
+    let mut ignore = Vec::with_capacity(rays.capacity());
+    for e in 0..mesh.len() {
+        let id = crate::ElementId(e as u32);
+        let poly = mesh.polygon(id);
+        let n = mesh.normal[e];
+        let (t, s) = crate::geometry::tangent_frame(n);
+        let seq = Sampler::Sobol.sequence(mix64(seed ^ e as u64));
+        for k in 0..per_element {
+            let p = seq.point(k);
+            let x = point_on_polygon(poly.vertices(), p[0], p[1]);
+            let d = cosine_direction(n, t, s, p[2], p[3]);
+            rays.push(Ray {
+                origin: x.as_vec3(),
+                dir: d.as_vec3(),
+                tmax: f32::MAX,
+            });
+            ignore.push(mesh.occluder(id));
+        }
+    }
+    (rays, ignore)
 }
 
 /// Flattens triangles to f32 (for dumping).
