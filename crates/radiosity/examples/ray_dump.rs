@@ -4,13 +4,18 @@
 //! `cargo run --release -p radiosity --example ray_dump -- OUT_DIR [N_RAYS]`
 //!
 //! Per case `C` (`ico`: icosphere level 6 with random rays; `cornell`: Cornell box at 100k
-//! elements, surface occluders, shadow rays): `C_tris.f32` (9 floats per triangle),
+//! elements, surface occluders, shadow rays; `mc`: the Cornell box at 10k elements, surface
+//! occluders, the cosine rays Monte Carlo radiosity casts, `N / 10,000` from each element in
+//! turn, unbounded): `C_tris.f32` (9 floats per triangle),
 //! `C_org.f32`, `C_dir.f32` (3 floats per ray), `C_tmax.f32`, and our answers `C_occ.u8`
 //! (occluded), `C_hit.u32` (closest triangle index or u32::MAX). For `cornell` the Embree side
-//! trims the segment to `[1e-4, 1 - 1e-4]` instead of ignoring the endpoints' surfaces.
+//! trims the segment to `[1e-4, 1 - 1e-4]` instead of ignoring the endpoints' surfaces, for `mc`
+//! it starts the ray at `t = 1e-3` (a millionth of the box) instead of ignoring the sender's.
 
 use radiosity::testing::cornell_box;
-use radiosity::visibility::workloads::{flat_f32, icosphere, random_rays, shadow_rays, split_rays};
+use radiosity::visibility::workloads::{
+    cosine_rays, flat_f32, icosphere, random_rays, shadow_rays, split_rays,
+};
 use radiosity::visibility::{Ray, Visibility, NO_ID};
 use radiosity::{Mesh, MeshParams};
 use std::io::Write;
@@ -105,5 +110,13 @@ fn main() -> std::io::Result<()> {
     let (rays, _, surf_pairs) = shadow_rays(&mesh, n, 2);
     let (st, sid) = mesh.surface_triangles();
     case(dir, "cornell", &st, &sid, &rays, &surf_pairs)?;
+
+    let mesh = Mesh::subdivide(&cornell_box(), MeshParams::Elements(10_000))
+        .map_err(|e| std::io::Error::other(e.to_string()))?;
+    let per = (n / mesh.len()).max(1) as u32;
+    let (rays, ignore) = cosine_rays(&mesh, per, 3);
+    let pairs: Vec<[u32; 2]> = ignore.iter().map(|&s| [s, NO_ID]).collect();
+    let (st, sid) = mesh.surface_triangles();
+    case(dir, "mc", &st, &sid, &rays, &pairs)?;
     Ok(())
 }
