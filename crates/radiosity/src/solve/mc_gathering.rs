@@ -31,6 +31,7 @@
 //! batch; memory about 110 bytes an element.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use super::mc_shooting::shoot_until_done;
 use super::monte_carlo::{scalar, Estimator, McSolver, MonteCarloParams};
@@ -129,11 +130,15 @@ impl Estimator for Gathering<'_> {
             let k = (k0 as f64 * now / first).round().max(1.0);
             let key = mix64(batch_key ^ (step as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
             let g = self.rays.gather(k, &dr, key);
-            for i in 0..n {
-                dr[i] = sys.rho[i] * g[i];
-                r[i] += dr[i];
-                indirect[i] += g[i];
-            }
+            dr.par_iter_mut()
+                .zip(r.par_iter_mut())
+                .zip(indirect.par_iter_mut())
+                .zip(g.par_iter().zip(sys.rho.par_iter()))
+                .for_each(|(((dr, r), ind), (&g, &rho))| {
+                    *dr = rho * g;
+                    *r += *dr;
+                    *ind += g;
+                });
         }
         let b = (0..n).map(|i| sys.emission[i] + r[i]).collect();
         (b, indirect, self.rays.rays_cast() - before)

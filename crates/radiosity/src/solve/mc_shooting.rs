@@ -38,6 +38,7 @@
 //! its own rays for every bounce.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use super::monte_carlo::{scalar, Estimator, McSolver, MonteCarloParams};
 use super::System;
@@ -47,6 +48,9 @@ use crate::transport::stochastic::{Emitters, RayTransport};
 
 /// Steps of one batch at most (a batch ends long before: power falls by `rho` a step).
 const MAX_STEPS: usize = 100_000;
+
+/// Elements per chunk of the ray-count pass (fixed, so counts do not depend on threads).
+const COUNT_CHUNK: usize = 1 << 14;
 
 /// Rays an element needs for a relative error of 1 (the budget's first guess; measured on the
 /// Cornell box at 10,000 elements: an estimated 2.49% with 12 M rays, so 2% with about 19 M).
@@ -173,35 +177,61 @@ pub(crate) fn shoot_until_done(
     let mut cast = 0u64;
     for step in 0..MAX_STEPS {
         let step_key = mix64(key ^ (step as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
-        // Systematic sampling of ray counts.
+        // Systematic sampling of ray counts, in fixed chunks (the same for any thread count):
+        // each chunk's expected rays in parallel, their running sum in order, then every
+        // chunk's counts from its starting offset in parallel. (Serial, these O(n) passes were
+        // 5% of a million-element run with one core idle.)
         let offset = Rng::new(step_key).next_f64();
+        let expected: Vec<f64> = unshot
+            .par_chunks(COUNT_CHUNK)
+            .map(|c| c.iter().map(|&u| scalar(u).max(0.0) / q).sum())
+            .collect();
+        let mut starts = Vec::with_capacity(expected.len());
         let mut acc = 0.0f64;
-        let mut any = 0u64;
-        for j in 0..n {
-            let s = scalar(unshot[j]);
-            if s <= 0.0 {
-                counts[j] = 0;
-                continue;
-            }
-            let before = (acc + offset).floor();
-            acc += s / q;
-            let c = ((acc + offset).floor() - before).min(u32::MAX as f64) as u32;
-            counts[j] = c;
-            if c > 0 {
-                carry[j] = unshot[j] * (q / s);
-                any += c as u64;
-            }
+        for e in &expected {
+            starts.push(acc);
+            acc += e;
         }
+        let any: u64 = counts
+            .par_chunks_mut(COUNT_CHUNK)
+            .zip(carry.par_chunks_mut(COUNT_CHUNK))
+            .zip(unshot.par_chunks(COUNT_CHUNK))
+            .zip(starts.par_iter())
+            .map(|(((counts, carry), unshot), &start)| {
+                let mut acc = start;
+                let mut any = 0u64;
+                for ((count, carry), &u) in counts.iter_mut().zip(carry).zip(unshot) {
+                    let s = scalar(u);
+                    if s <= 0.0 {
+                        *count = 0;
+                        continue;
+                    }
+                    // acc + offset >= 0: truncation is floor.
+                    let before = (acc + offset) as u64;
+                    acc += s / q;
+                    let c = ((acc + offset) as u64 - before).min(u32::MAX as u64) as u32;
+                    *count = c;
+                    if c > 0 {
+                        *carry = u * (q / s);
+                        any += c as u64;
+                    }
+                }
+                any
+            })
+            .sum();
         if any == 0 {
             break;
         }
         let received = rays.shoot(&counts, &carry, step_key);
         cast += any;
-        for i in 0..n {
-            let r = received[i];
-            unshot[i] = sys.rho[i] * r;
-            received_total[i] += r;
-        }
+        unshot
+            .par_iter_mut()
+            .zip(received_total.par_iter_mut())
+            .zip(received.par_iter().zip(sys.rho.par_iter()))
+            .for_each(|((u, total), (&r, &rho))| {
+                *u = rho * r;
+                *total += r;
+            });
     }
     Shot {
         received: received_total,

@@ -332,7 +332,8 @@ impl<'a> RayTransport<'a> {
     fn origin(&self, i: usize) -> Origin {
         let poly = self.mesh.polygon(ElementId(i as u32));
         let n = self.mesh.normal[i];
-        let (t, s) = geometry::tangent_frame(n);
+        // Duff et al. 2017 (no square root; the handedness does not matter here).
+        let (t, s) = n.any_orthonormal_pair();
         let (surface, lift) = match self.target {
             // The occluder id: the surface, or the shared id of a two-sided pair.
             Target::Surfaces { .. } => (self.mesh.occluder(ElementId(i as u32)), 0.0),

@@ -196,7 +196,7 @@ pub fn cosine_rays(mesh: &Mesh, per_element: u32, seed: u64) -> (Vec<Ray>, Vec<u
         let id = crate::ElementId(e as u32);
         let poly = mesh.polygon(id);
         let n = mesh.normal[e];
-        let (t, s) = crate::geometry::tangent_frame(n);
+        let (t, s) = n.any_orthonormal_pair();
         let seq = Sampler::Sobol.sequence(mix64(seed ^ e as u64));
         for k in 0..per_element {
             let p = seq.point(k);
