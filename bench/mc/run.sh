@@ -75,12 +75,12 @@ cornell1m16x)
   $PY bench/mc/plot.py cornell1m "$OUT"
   ;;
 cornell1mfixed)
-  # Fixed-ray runs at 1M elements against one 4 G-ray reference (16x the largest run; ~17 min),
+  # Fixed-ray runs at 1M elements against one 4.9 G-ray reference (16x the largest run; ~21 min),
   # per-element error with the mesh's areas (needs the Python package: scripts/test_python.sh).
   [ -f "$OUT/c1m_ref.npy" ] || $BIN solve cornell --elements 1000000 --solver mc-gathering \
-    --rays 4000000000 --seed 99 -q -o "$OUT/c1m_ref.json" --elements-out "$OUT/c1m_ref.npy" \
+    --rays 4800000000 --seed 99 -q -o "$OUT/c1m_ref.json" --elements-out "$OUT/c1m_ref.npy" \
     --stats "$OUT/c1m_ref.st.json"
-  for r in 150000000 250000000; do
+  for r in 150000000 250000000 285000000; do
     timed "$OUT/c1m_$r" $BIN solve cornell --elements 1000000 --solver mc-gathering --rays $r \
       --seed 1 -q -o "$OUT/c1m_$r.json" --elements-out "$OUT/c1m_$r.npy" --stats "$OUT/c1m_$r.st.json"
     cat "$OUT/c1m_$r.time"
