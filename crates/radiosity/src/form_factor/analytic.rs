@@ -268,14 +268,19 @@ pub fn atan2_nonneg(y: f64, x: f64) -> f64 {
     let ax = x.abs();
     // atan(num / den) with num <= den, in [0, pi / 4].
     let steep = y > ax;
-    let (num, den) = if steep { (ax, y) } else { (y, ax) };
+    let (mut num, mut den) = if steep { (ax, y) } else { (y, ax) };
+    if den > 1e300 {
+        // num + den below must not overflow.
+        num *= 0.25;
+        den *= 0.25;
+    }
     let split = num > TAN_PI_8 * den;
     let (w, base) = if split {
         ((num - den) / (num + den), PI / 4.0)
     } else {
         (num / den, 0.0)
     };
-    if den == 0.0 {
+    if num == 0.0 && den == 0.0 {
         // y = x = 0 (atan2 gives 0 or pi by the sign of x).
         return if x.is_sign_negative() { PI } else { 0.0 };
     }
@@ -379,6 +384,18 @@ mod tests {
         assert_eq!(atan2_nonneg(0.0, 0.0), 0.0);
         assert_eq!(atan2_nonneg(0.0, -0.0), PI);
         assert!(atan2_nonneg(f64::NAN, 1.0).is_nan());
+        assert!(atan2_nonneg(f64::NAN, 0.0).is_nan());
+        for (y, x) in [
+            (1.7e308, 1e308),
+            (1e308, -1.7e308),
+            (f64::MAX, f64::MAX),
+            (5e-324, 1.0),
+        ] {
+            assert!(
+                (atan2_nonneg(y, x) - y.atan2(x)).abs() <= 3e-14,
+                "atan2({y}, {x})"
+            );
+        }
     }
     use crate::testing::rect_z;
 

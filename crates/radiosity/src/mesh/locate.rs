@@ -148,13 +148,12 @@ fn inverse_gram(d1: DVec3, d2: DVec3) -> Option<(DVec3, DVec3)> {
 /// `floor(t n)` clamped to `0..n`.
 #[inline]
 fn cell_index(t: f64, n: u32) -> usize {
-    // Truncation is floor for x >= 0 (and `floor` is a libm call on baseline x86_64);
-    // NaN and negatives go to 0, `as` saturates large values.
-    // Clamped as a float, then converted through i64 (one instruction; f64 -> usize takes a
-    // branch for values past 2^63).
-    let x = (t * n as f64).min((n - 1) as f64);
+    // Truncation is floor for x >= 0 (`floor` is a libm call on baseline x86_64); NaN and
+    // negatives go to 0; clamped as a float, then converted through i64 (one instruction;
+    // f64 -> usize takes a branch for values past 2^63).
+    let x = t * n as f64;
     if x >= 0.0 {
-        x as i64 as usize
+        x.min((n - 1) as f64) as i64 as usize
     } else {
         0
     }
@@ -245,6 +244,19 @@ mod tests {
     use super::*;
     use crate::mesh::MeshParams;
     use crate::sampling::{point_on_polygon, Rng};
+
+    #[test]
+    fn cell_index_clamps_out_of_range_values() {
+        assert_eq!(cell_index(f64::NAN, 8), 0);
+        assert_eq!(cell_index(-0.5, 8), 0);
+        assert_eq!(cell_index(f64::NEG_INFINITY, 8), 0);
+        assert_eq!(cell_index(f64::INFINITY, 8), 7);
+        assert_eq!(cell_index(1e300, 8), 7);
+        assert_eq!(cell_index(1.0, 8), 7);
+        assert_eq!(cell_index(0.999, 8), 7);
+        assert_eq!(cell_index(0.5, 8), 4);
+        assert_eq!(cell_index(0.0, 8), 0);
+    }
 
     /// Every random point of every element of a mesh with skewed quads and triangles maps back
     /// to that element.

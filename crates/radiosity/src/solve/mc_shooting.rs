@@ -202,7 +202,8 @@ pub(crate) fn shoot_until_done(
                 let mut any = 0u64;
                 for ((count, carry), &u) in counts.iter_mut().zip(carry).zip(unshot) {
                     let s = scalar(u);
-                    if s <= 0.0 {
+                    // A NaN power gives no rays, as in the pass above.
+                    if s.is_nan() || s <= 0.0 {
                         *count = 0;
                         continue;
                     }
