@@ -64,33 +64,7 @@ const fn directions() -> [[u32; 32]; 4] {
 /// Byte tables of [`DIRECTIONS`]: `TABLES[d][b][x]` is the XOR of the direction numbers of
 /// the bits of byte `x` in byte position `b` (16 KiB; 4 lookups a coordinate instead of a loop
 /// over 32 bits, which the scrambled, effectively random, indices would all take).
-static TABLES: [[[u32; 256]; 4]; 4] = tables();
-
-const fn tables() -> [[[u32; 256]; 4]; 4] {
-    let mut t = [[[0u32; 256]; 4]; 4];
-    let mut d = 0;
-    while d < 4 {
-        let mut b = 0;
-        while b < 4 {
-            let mut x = 0;
-            while x < 256 {
-                let mut v = 0u32;
-                let mut k = 0;
-                while k < 8 {
-                    if (x >> k) & 1 == 1 {
-                        v ^= DIRECTIONS[d][8 * b + k];
-                    }
-                    k += 1;
-                }
-                t[d][b][x] = v;
-                x += 1;
-            }
-            b += 1;
-        }
-        d += 1;
-    }
-    t
-}
+static TABLES: [[[u32; 256]; 4]; 4] = tables(false);
 
 /// [`TABLES`] in the bit-reversed domain: `TABLES_REV[d][b][x]` is the XOR of
 /// `reverse(v_(31 - 8 b - k))` over the bits `k` of `x`, so that for `i = reverse(j)`,
@@ -98,9 +72,10 @@ const fn tables() -> [[[u32; 256]; 4]; 4] {
 /// bits (`reverse(hash(reverse(x)))`); keeping the scrambled index and the coordinates reversed
 /// between the steps needs 5 bit reversals a 4D point instead of 10 (measured: the point was
 /// 13% of an `mc-shooting` run at 10,000 elements).
-static TABLES_REV: [[[u32; 256]; 4]; 4] = tables_rev();
+static TABLES_REV: [[[u32; 256]; 4]; 4] = tables(true);
 
-const fn tables_rev() -> [[[u32; 256]; 4]; 4] {
+/// The byte tables, plain or in the bit-reversed domain.
+const fn tables(reversed: bool) -> [[[u32; 256]; 4]; 4] {
     let mut t = [[[0u32; 256]; 4]; 4];
     let mut d = 0;
     while d < 4 {
@@ -112,7 +87,11 @@ const fn tables_rev() -> [[[u32; 256]; 4]; 4] {
                 let mut k = 0;
                 while k < 8 {
                     if (x >> k) & 1 == 1 {
-                        v ^= DIRECTIONS[d][31 - (8 * b + k)].reverse_bits();
+                        v ^= if reversed {
+                            DIRECTIONS[d][31 - (8 * b + k)].reverse_bits()
+                        } else {
+                            DIRECTIONS[d][8 * b + k]
+                        };
                     }
                     k += 1;
                 }
