@@ -25,13 +25,20 @@
 //!   far first, each culled on pop when a later hit lies in front of it. No id loads when
 //!   nothing is ignored (in the any-hit loop too). Any hit keeps the CWBVH octant order over
 //!   (base, bits) groups.
-//! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis.
+//! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis. Each
+//!   node's leaf triangles are stored in whole blocks of eight (structure of arrays, 1.25x the
+//!   lanes of triangles on an icosphere), and a node's hit leaves are tested eight at a time in
+//!   AVX2 (`intersect8_avx2`, bit for bit the scalar test). On one thread, 1M rays: Cornell
+//!   shadow rays +27% occluded and +25% closest, Monte Carlo rays +16% / +8%, icosphere +5-10%
+//!   (answers identical).
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
 //! - Triangles with a non-finite f32 coordinate are left out of the tree (never hit, never
 //!   reported).
 
-use super::tri::{intersect_k, pack, PreparedRay};
+#[cfg(target_arch = "x86_64")]
+use super::tri::intersect8_avx2;
+use super::tri::{intersect_k, pack, PreparedRay, TriBlock};
 use glam::{DVec3, DVec4};
 use obvhs::{
     aabb::Aabb,
@@ -48,16 +55,39 @@ const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh {
     nodes: Vec<CwBvhNode>,
-    /// Triangles in leaf order.
-    tris: Vec<[f32; 9]>,
-    /// Ids in leaf order.
+    /// Triangles in leaf order, eight to a block; each node's leaf triangles start a block
+    /// (its `primitive_base_idx` is a multiple of 8), unused lanes are [`TriBlock::EMPTY`].
+    blocks: Vec<TriBlock>,
+    /// Ids in leaf order (`NO_ID` in unused lanes).
     ids: Vec<u32>,
-    /// Leaf order -> build-input index.
+    /// Leaf order -> build-input index (`u32::MAX` in unused lanes).
     orig: Vec<u32>,
     /// The input triangles (build-input order), for the exact convex-region test.
     tris64: Vec<[DVec3; 3]>,
     /// Whether the AVX2 + FMA code path is used.
     simd: bool,
+    /// All triangles in dense blocks when there are at most [`FLAT_MAX`]: rays test them all
+    /// and skip the tree.
+    flat: Option<Flat>,
+}
+
+/// Scenes of at most this many triangles are traced without the tree ([`Flat`]). Measured on
+/// one thread, 1M rays, flat against tree: the Cornell box's 38 surface triangles, shadow rays
+/// occluded 11.9 vs 10.8 Mrays/s, closest 7.5 vs 7.1, Monte Carlo rays 19.7 vs 13.5 and 10.6
+/// vs 9.4; icosphere, random rays (most miss, so the tree culls them at the root): 20
+/// triangles 17.7 vs 15.9 and 14.5 vs 13.4, 80 triangles 9.4 vs 9.6 and 7.6 vs 8.5.
+const FLAT_MAX: usize = 48;
+
+/// Every triangle of a small scene, eight to a block, in leaf order.
+#[derive(Clone, Debug, Default)]
+struct Flat {
+    blocks: Vec<TriBlock>,
+    /// Lane -> leaf-order index (`u32::MAX` in unused lanes).
+    prim: Vec<u32>,
+    /// Lane -> id (`NO_ID` in unused lanes).
+    ids: Vec<u32>,
+    /// Per block, the lanes in use.
+    active: Vec<u8>,
 }
 
 /// Closest-hit record in leaf order.
@@ -111,23 +141,68 @@ impl Bvh {
         );
         ReinsertionOptimizer::default().run(&mut bvh2, 0.25, None);
         let cw = bvh2_to_cwbvh(&bvh2, 3, true, false);
-        let orig: Vec<u32> = cw
-            .primitive_indices
-            .iter()
-            .map(|&p| keep[p as usize])
+        let mut nodes = cw.nodes;
+        // Each node's leaf triangles (offsets below 24) moved to whole blocks of their own.
+        let (mut blocks, mut leaf_ids, mut orig) = (Vec::new(), Vec::new(), Vec::new());
+        for node in &mut nodes {
+            let span = (0..8)
+                .filter(|&ch| node.is_leaf(ch) && !node.is_child_empty(ch))
+                .map(|ch| {
+                    let meta = node.child_meta[ch] as u32;
+                    (meta & 31) + (meta >> 5).count_ones()
+                })
+                .max()
+                .unwrap_or(0);
+            if span == 0 {
+                continue;
+            }
+            let old = node.primitive_base_idx;
+            node.primitive_base_idx = (blocks.len() * 8) as u32;
+            for k in 0..span.div_ceil(8) * 8 {
+                if k % 8 == 0 {
+                    blocks.push(TriBlock::EMPTY);
+                }
+                let (id, o) = match cw.primitive_indices.get((old + k) as usize) {
+                    Some(&p) if k < span => {
+                        let o = keep[p as usize];
+                        let last = blocks.len() - 1;
+                        blocks[last].set(k as usize % 8, &packed[o as usize]);
+                        (ids.get(o as usize).copied().unwrap_or(u32::MAX), o)
+                    }
+                    _ => (super::NO_ID, u32::MAX),
+                };
+                leaf_ids.push(id);
+                orig.push(o);
+            }
+        }
+        let used: Vec<u32> = (0..orig.len() as u32)
+            .filter(|&p| orig[p as usize] != u32::MAX)
             .collect();
-        let tris = orig.iter().map(|&k| packed[k as usize]).collect();
-        let ids = orig
-            .iter()
-            .map(|&k| ids.get(k as usize).copied().unwrap_or(u32::MAX))
-            .collect();
+        let flat = (used.len() <= FLAT_MAX).then(|| {
+            let mut f = Flat::default();
+            for (k, &p) in used.iter().enumerate() {
+                if k % 8 == 0 {
+                    f.blocks.push(TriBlock::EMPTY);
+                    f.active.push(0);
+                }
+                let (b, j) = (k / 8, k % 8);
+                f.blocks[b].set(j, &blocks[p as usize / 8].get(p as usize % 8));
+                f.active[b] |= 1 << j;
+                f.prim.push(p);
+                f.ids.push(leaf_ids[p as usize]);
+            }
+            f.prim.resize(f.blocks.len() * 8, u32::MAX);
+            f.ids.resize(f.blocks.len() * 8, super::NO_ID);
+            f
+        });
         Bvh {
-            nodes: cw.nodes,
-            tris,
-            ids,
+            nodes,
+            blocks,
+            ids: leaf_ids,
             orig,
             tris64,
             simd,
+            flat,
         }
     }
 
@@ -148,19 +223,33 @@ impl Bvh {
     /// `SIMD`: use the AVX2 node test; only true inside the `avx2,fma` wrappers below.
     #[inline(always)]
     fn occluded_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
+        if let Some(f) = &self.flat {
+            return match r.kz {
+                0 => self.flat_any::<0, SIMD>(f, r, ignore),
+                1 => self.flat_any::<1, SIMD>(f, r, ignore),
+                _ => self.flat_any::<2, SIMD>(f, r, ignore),
+            };
+        }
         if self.nodes.is_empty() {
             return false;
         }
         match r.kz {
-            0 => self.traverse::<0, true, SIMD>(r, ignore).is_some(),
-            1 => self.traverse::<1, true, SIMD>(r, ignore).is_some(),
-            _ => self.traverse::<2, true, SIMD>(r, ignore).is_some(),
+            0 => self.traverse::<0, SIMD>(r, ignore),
+            1 => self.traverse::<1, SIMD>(r, ignore),
+            _ => self.traverse::<2, SIMD>(r, ignore),
         }
     }
 
     /// `SIMD`: use the AVX2 node test; only true inside the `avx2,fma` wrappers below.
     #[inline(always)]
     fn closest_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+        if let Some(f) = &self.flat {
+            return match r.kz {
+                0 => self.flat_closest::<0, SIMD>(f, r, ignore),
+                1 => self.flat_closest::<1, SIMD>(f, r, ignore),
+                _ => self.flat_closest::<2, SIMD>(f, r, ignore),
+            };
+        }
         if self.nodes.is_empty() {
             return None;
         }
@@ -206,26 +295,26 @@ impl Bvh {
             let (lanes, tn) = node_dists(node, r, tmax);
             let imask = node.imask as u32;
             let mut leaves = lanes & !imask;
+            // The hit leaves' triangles as bits over the node's triangle offsets.
+            let mut tris = 0u32;
             while leaves != 0 {
                 let i = leaves.trailing_zeros() as usize;
                 leaves &= leaves - 1;
-                if tn[i] > tmax * ROBUST {
-                    continue;
+                if tn[i] <= tmax * ROBUST {
+                    let meta = node.child_meta[i] as u32;
+                    tris |= (meta >> 5) << (meta & 31);
                 }
-                let meta = node.child_meta[i] as u32;
-                let first = node.primitive_base_idx + (meta & 31);
-                let count = (meta >> 5).count_ones();
-                for p in first..first + count {
-                    // With `ignore == NO_ID` nothing is skipped: no id load at all.
-                    if ignore != super::NO_ID && self.ids[p as usize] == ignore {
-                        continue;
-                    }
-                    if let Some((t, u, v)) = intersect_k::<KZ>(r, &self.tris[p as usize], tmax) {
-                        best_p = p;
-                        best_u = u;
-                        best_v = v;
-                        tmax = t;
-                    }
+            }
+            if tris != 0 {
+                let best = self.closest_in::<KZ, SIMD>(
+                    r,
+                    node.primitive_base_idx,
+                    tris,
+                    [ignore, super::NO_ID],
+                    tmax,
+                );
+                if let Some(h) = best {
+                    (best_p, tmax, best_u, best_v) = (h.prim, h.t, h.u, h.v);
                 }
             }
             // Internal children still in range, as (entry distance bits << 32 | node index):
@@ -277,13 +366,13 @@ impl Bvh {
         })
     }
 
-    /// Any hit (`ANY`; closest hit with `!ANY`, unused: see `traverse_closest`) along `r`, skipping triangles whose id is in `ignore`.
+    /// Whether anything is hit along `r`, skipping triangles whose id is in `ignore`.
     #[inline(always)]
-    fn traverse<const KZ: usize, const ANY: bool, const SIMD: bool>(
+    fn traverse<const KZ: usize, const SIMD: bool>(
         &self,
         r: &PreparedRay,
         ignore: [u32; 2],
-    ) -> Option<LeafHit> {
+    ) -> bool {
         #[cfg(target_arch = "x86_64")]
         let nr = NodeRay::new(r);
         let oct_inv4 = (if r.inv[0] < 0.0 { 0 } else { 0x0404_0404 })
@@ -294,28 +383,13 @@ impl Bvh {
         // imask (node groups) or hit triangles (triangle groups).
         let mut current: (u32, u32) = (0, 0x8000_0000);
         let mut prims: (u32, u32) = (0, 0);
-        let mut best: Option<LeafHit> = None;
-        let mut tmax = r.tmax;
-        // With nothing ignored, no id loads at all.
-        let ignoring = ignore[0] != super::NO_ID || ignore[1] != super::NO_ID;
+        let tmax = r.tmax;
         loop {
-            while prims.1 != 0 {
-                let local = 31 - prims.1.leading_zeros();
-                prims.1 &= !(1u32 << local);
-                let p = prims.0 + local;
-                if ignoring {
-                    let id = self.ids[p as usize];
-                    if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
-                        continue;
-                    }
+            if prims.1 != 0 {
+                if self.any_in::<KZ, SIMD>(r, prims.0, prims.1, ignore, tmax) {
+                    return true;
                 }
-                if let Some((t, u, v)) = intersect_k::<KZ>(r, &self.tris[p as usize], tmax) {
-                    best = Some(LeafHit { prim: p, t, u, v });
-                    if ANY {
-                        return best;
-                    }
-                    tmax = t;
-                }
+                prims.1 = 0;
             }
             if current.1 & 0xff00_0000 != 0 {
                 let hits = current.1;
@@ -352,7 +426,202 @@ impl Bvh {
                 }
             }
         }
+        false
+    }
+
+    /// The lanes of `ids` (8) whose id is in `ignore` (and not `NO_ID`). With nothing
+    /// ignored, no id loads at all.
+    #[inline(always)]
+    fn ignored8<const SIMD: bool>(ids: &[u32], ignore: [u32; 2]) -> u32 {
+        if ignore[0] == super::NO_ID && ignore[1] == super::NO_ID {
+            return 0;
+        }
+        let ids = &ids[..8];
+        #[cfg(target_arch = "x86_64")]
+        if SIMD {
+            // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers (AVX2 detected at run
+            // time).
+            #[allow(unsafe_code)]
+            return unsafe { ignored8_avx2(ids.try_into().expect("8 ids"), ignore) };
+        }
+        let mut m = 0u32;
+        for (j, &id) in ids.iter().enumerate() {
+            m |= (((id == ignore[0] || id == ignore[1]) && id != super::NO_ID) as u32) << j;
+        }
+        m
+    }
+
+    /// The nearest hit in `(0, tmax)` among the `active` lanes of `b`, lowest lane on ties:
+    /// `(lane, u, v)`, with `tmax` lowered to its parameter. With `SIMD`, eight at a time by
+    /// [`intersect8_avx2`] (the same bits as the scalar test).
+    #[inline(always)]
+    fn closest_block<const KZ: usize, const SIMD: bool>(
+        r: &PreparedRay,
+        b: &TriBlock,
+        #[allow(unused_mut)] mut active: u32,
+        tmax: &mut f32,
+    ) -> Option<(u32, f32, f32)> {
+        let mut best = None;
+        #[cfg(target_arch = "x86_64")]
+        if SIMD {
+            // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run only when
+            // AVX2 and FMA were detected at run time.
+            #[allow(unsafe_code)]
+            let h = unsafe { intersect8_avx2::<KZ>(r, b, active, *tmax) };
+            let mut cand = h.hit | h.exact;
+            while cand != 0 {
+                let j = cand.trailing_zeros();
+                cand &= cand - 1;
+                let (t, u, v) = if h.exact >> j & 1 == 1 {
+                    match intersect_k::<KZ>(r, &b.get(j as usize), *tmax) {
+                        Some(x) => x,
+                        None => continue,
+                    }
+                } else {
+                    (h.t[j as usize], h.u[j as usize], h.v[j as usize])
+                };
+                if t < *tmax {
+                    *tmax = t;
+                    best = Some((j, u, v));
+                }
+            }
+            return best;
+        }
+        while active != 0 {
+            let j = active.trailing_zeros();
+            active &= active - 1;
+            if let Some((t, u, v)) = intersect_k::<KZ>(r, &b.get(j as usize), *tmax) {
+                *tmax = t;
+                best = Some((j, u, v));
+            }
+        }
         best
+    }
+
+    /// Whether any `active` lane of `b` is hit in `(0, tmax)`.
+    #[inline(always)]
+    fn any_block<const KZ: usize, const SIMD: bool>(
+        r: &PreparedRay,
+        b: &TriBlock,
+        #[allow(unused_mut)] mut active: u32,
+        tmax: f32,
+    ) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if SIMD {
+            // SAFETY: as in `closest_block`.
+            #[allow(unsafe_code)]
+            let h = unsafe { intersect8_avx2::<KZ>(r, b, active, tmax) };
+            if h.hit != 0 {
+                return true;
+            }
+            active = h.exact;
+        }
+        while active != 0 {
+            let j = active.trailing_zeros();
+            active &= active - 1;
+            if intersect_k::<KZ>(r, &b.get(j as usize), tmax).is_some() {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// The nearest hit in `(0, tmax)` among the triangles `base + k` for the bits `k` of `tris`
+    /// (`base` a multiple of 8), ids in `ignore` skipped; ties go to the lowest index.
+    #[inline(always)]
+    fn closest_in<const KZ: usize, const SIMD: bool>(
+        &self,
+        r: &PreparedRay,
+        base: u32,
+        mut tris: u32,
+        ignore: [u32; 2],
+        mut tmax: f32,
+    ) -> Option<LeafHit> {
+        let mut best = None;
+        while tris != 0 {
+            let c = tris.trailing_zeros() / 8;
+            let blk = (base / 8 + c) as usize;
+            let active =
+                (tris >> (8 * c)) & 0xff & !Self::ignored8::<SIMD>(&self.ids[blk * 8..], ignore);
+            tris &= !(0xffu32 << (8 * c));
+            if let Some((j, u, v)) =
+                Self::closest_block::<KZ, SIMD>(r, &self.blocks[blk], active, &mut tmax)
+            {
+                best = Some(LeafHit {
+                    prim: blk as u32 * 8 + j,
+                    t: tmax,
+                    u,
+                    v,
+                });
+            }
+        }
+        best
+    }
+
+    /// Whether any of the triangles `base + k` for the bits `k` of `tris` (`base` a multiple of
+    /// 8), ids in `ignore` skipped, is hit in `(0, tmax)`.
+    #[inline(always)]
+    fn any_in<const KZ: usize, const SIMD: bool>(
+        &self,
+        r: &PreparedRay,
+        base: u32,
+        mut tris: u32,
+        ignore: [u32; 2],
+        tmax: f32,
+    ) -> bool {
+        while tris != 0 {
+            let c = tris.trailing_zeros() / 8;
+            let blk = (base / 8 + c) as usize;
+            let active =
+                (tris >> (8 * c)) & 0xff & !Self::ignored8::<SIMD>(&self.ids[blk * 8..], ignore);
+            tris &= !(0xffu32 << (8 * c));
+            if Self::any_block::<KZ, SIMD>(r, &self.blocks[blk], active, tmax) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// [`Bvh::closest_in`] over every triangle of a small scene ([`Flat`]), no tree.
+    #[inline(always)]
+    fn flat_closest<const KZ: usize, const SIMD: bool>(
+        &self,
+        f: &Flat,
+        r: &PreparedRay,
+        ignore: u32,
+    ) -> Option<LeafHit> {
+        let mut tmax = r.tmax;
+        let mut best = None;
+        for (k, b) in f.blocks.iter().enumerate() {
+            let ids = &f.ids[k * 8..];
+            let active = f.active[k] as u32 & !Self::ignored8::<SIMD>(ids, [ignore, super::NO_ID]);
+            if let Some((j, u, v)) = Self::closest_block::<KZ, SIMD>(r, b, active, &mut tmax) {
+                best = Some(LeafHit {
+                    prim: f.prim[k * 8 + j as usize],
+                    t: tmax,
+                    u,
+                    v,
+                });
+            }
+        }
+        best
+    }
+
+    /// [`Bvh::any_in`] over every triangle of a small scene ([`Flat`]), no tree.
+    #[inline(always)]
+    fn flat_any<const KZ: usize, const SIMD: bool>(
+        &self,
+        f: &Flat,
+        r: &PreparedRay,
+        ignore: [u32; 2],
+    ) -> bool {
+        for (k, b) in f.blocks.iter().enumerate() {
+            let active = f.active[k] as u32 & !Self::ignored8::<SIMD>(&f.ids[k * 8..], ignore);
+            if Self::any_block::<KZ, SIMD>(r, b, active, r.tmax) {
+                return true;
+            }
+        }
+        false
     }
 
     pub fn occluded(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
@@ -464,6 +733,25 @@ impl Bvh {
         }
         false
     }
+}
+
+/// [`Bvh::ignored8`] in AVX2.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn ignored8_avx2(ids: &[u32; 8], ignore: [u32; 2]) -> u32 {
+    use std::arch::x86_64::*;
+    // SAFETY: `ids` holds 8 u32s; unaligned load.
+    #[allow(unsafe_code)]
+    let v = unsafe { _mm256_loadu_si256(ids.as_ptr().cast::<__m256i>()) };
+    let hit = _mm256_andnot_si256(
+        _mm256_cmpeq_epi32(v, _mm256_set1_epi32(super::NO_ID as i32)),
+        _mm256_or_si256(
+            _mm256_cmpeq_epi32(v, _mm256_set1_epi32(ignore[0] as i32)),
+            _mm256_cmpeq_epi32(v, _mm256_set1_epi32(ignore[1] as i32)),
+        ),
+    );
+    _mm256_movemask_ps(_mm256_castsi256_ps(hit)) as u32
 }
 
 /// Whether all three vertices are strictly outside one plane (`n.x + d < 0`).
@@ -922,6 +1210,113 @@ mod tests {
             hits += ha[k].is_some() as usize;
         }
         assert!(hits > n / 10, "{hits} of {n}");
+    }
+
+    /// A small scene ([`Flat`], no tree): AVX2 against portable to the bit, and against the
+    /// tree (the same occlusion and hit distance for every ray; ties on a shared edge may pick
+    /// either triangle).
+    #[test]
+    fn flat_small_scenes_match_portable_and_the_tree() {
+        let mut tris = icosphere(0);
+        let inner: Vec<[DVec3; 3]> = icosphere(0).iter().map(|t| t.map(|v| v * 0.5)).collect();
+        tris.extend_from_slice(&inner[..15]);
+        assert!(tris.len() <= FLAT_MAX);
+        let ids: Vec<u32> = (0..tris.len() as u32).map(|k| k / 3).collect();
+        let flat = Bvh::build(&tris, &ids);
+        assert!(flat.flat.is_some());
+        let mut tree = flat.clone();
+        tree.flat = None;
+        let mut portable = flat.clone();
+        portable.simd = false;
+        let mut rays = random_rays(4000, 5);
+        for (k, r) in rays.iter_mut().enumerate() {
+            if k % 3 == 0 {
+                r.tmax = 0.8;
+            }
+        }
+        let n = rays.len();
+        let ign2: Vec<[u32; 2]> = (0..n as u32)
+            .map(|k| {
+                if k % 2 == 0 {
+                    [u32::MAX; 2]
+                } else {
+                    [k % 12, 3]
+                }
+            })
+            .collect();
+        let ign1: Vec<u32> = ign2.iter().map(|g| g[0]).collect();
+        let occ = |b: &Bvh| {
+            let mut o = vec![false; n];
+            b.occluded_chunk(&rays, &ign2, &mut o);
+            o
+        };
+        let hit = |b: &Bvh| {
+            let mut h = vec![None; n];
+            b.closest_chunk(&rays, &ign1, &mut h);
+            h
+        };
+        let (of, ot, op) = (occ(&flat), occ(&tree), occ(&portable));
+        assert_eq!(of, ot);
+        assert_eq!(of, op);
+        assert!(of.iter().any(|&o| o) && of.iter().any(|&o| !o));
+        let (hf, ht, hp) = (hit(&flat), hit(&tree), hit(&portable));
+        let key = |b: &Bvh, h: &Option<LeafHit>| {
+            h.map(|h| (b.orig(h.prim), h.t.to_bits(), h.u.to_bits(), h.v.to_bits()))
+        };
+        let mut hits = 0;
+        for k in 0..n {
+            assert_eq!(key(&flat, &hf[k]), key(&portable, &hp[k]), "ray {k}");
+            assert_eq!(
+                hf[k].map(|h| h.t.to_bits()),
+                ht[k].map(|h| h.t.to_bits()),
+                "ray {k}"
+            );
+            if let Some(h) = hf[k] {
+                assert_ne!(flat.id(h.prim), ign1[k]);
+                hits += 1;
+            }
+        }
+        assert!(hits > n / 10, "{hits} of {n}");
+    }
+
+    /// The block layout: every node's leaf triangles start a block, every kept triangle sits in
+    /// exactly one lane with its packed coordinates and id, unused lanes are empty and
+    /// `NO_ID`, and the padding stays modest (printed for the record).
+    #[test]
+    fn leaf_blocks_hold_each_triangle_once() {
+        let mut tris = icosphere(4);
+        tris[5][1].x = f64::NAN; // left out of the tree
+        let ids: Vec<u32> = (0..tris.len() as u32).map(|k| k / 2).collect();
+        let bvh = Bvh::build(&tris, &ids);
+        assert_eq!(bvh.orig.len(), bvh.blocks.len() * 8);
+        assert_eq!(bvh.ids.len(), bvh.orig.len());
+        let mut seen = vec![0u32; tris.len()];
+        for (p, &o) in bvh.orig.iter().enumerate() {
+            let lane = bvh.blocks[p / 8].get(p % 8);
+            if o == u32::MAX {
+                assert_eq!(bvh.ids[p], super::super::NO_ID);
+                assert!(lane.iter().all(|c| c.is_nan()));
+                continue;
+            }
+            seen[o as usize] += 1;
+            assert_eq!(lane, pack(&tris[o as usize]));
+            assert_eq!(bvh.ids[p], ids[o as usize]);
+        }
+        for (k, &n) in seen.iter().enumerate() {
+            assert_eq!(n, (k != 5) as u32, "triangle {k}");
+        }
+        for node in &bvh.nodes {
+            if (0..8).any(|ch| node.is_leaf(ch) && !node.is_child_empty(ch)) {
+                assert_eq!(node.primitive_base_idx % 8, 0);
+            }
+        }
+        let lanes = bvh.orig.len() as f64 / (tris.len() - 1) as f64;
+        eprintln!(
+            "{} triangles in {} lanes ({lanes:.2}x)",
+            tris.len() - 1,
+            bvh.orig.len()
+        );
+        assert!(lanes < 2.5, "{lanes}");
     }
 
     /// The AVX2 node test gives the portable one's mask and entry distances bit for bit, on

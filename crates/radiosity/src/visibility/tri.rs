@@ -12,7 +12,9 @@
 //! preserves winding is not needed: swapping x and y only negates U, V, W and det together.
 //!
 //! Cost: about 30 flops and one division per candidate; no branches on the vertex data except the
-//! edge-sign test.
+//! edge-sign test. `intersect8_avx2` runs the same operations on eight triangles of a
+//! [`TriBlock`] at once; lanes with an exactly zero f32 edge function are handed back to the
+//! scalar test (its f64 fallback), so every answer is the scalar one to the bit.
 
 use glam::Vec3;
 
@@ -139,6 +141,158 @@ pub(crate) fn intersect(r: &PreparedRay, v: &[f32; 9], tmax: f32) -> Option<TriH
     }
 }
 
+/// Eight triangles in structure-of-arrays form, `c[k][j]` = float `k` (as in [`pack`]) of
+/// triangle `j`, so that [`intersect8_avx2`] loads each component of all eight with one aligned
+/// load. The BVH stores each node's leaf triangles in whole blocks.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+pub(crate) struct TriBlock {
+    pub c: [[f32; 8]; 9],
+}
+
+impl TriBlock {
+    /// A block of unused lanes (NaN: such a lane never hits, though every caller masks it out).
+    pub const EMPTY: TriBlock = TriBlock {
+        c: [[f32::NAN; 8]; 9],
+    };
+
+    /// Triangle `j` in [`pack`] form.
+    #[inline(always)]
+    pub fn get(&self, j: usize) -> [f32; 9] {
+        std::array::from_fn(|k| self.c[k][j])
+    }
+
+    /// Stores `t` as triangle `j`.
+    pub fn set(&mut self, j: usize, t: &[f32; 9]) {
+        for (k, &x) in t.iter().enumerate() {
+            self.c[k][j] = x;
+        }
+    }
+}
+
+/// Per-lane outcome of [`intersect8_avx2`]: `hit` has bit `j` set when lane `j` hits in
+/// `(0, tmax)` with parameter `t[j]` and barycentrics `u[j]`, `v[j]`; `exact` has bit `j` set
+/// for lanes whose f32 edge functions had a zero and must be decided by the scalar test (its
+/// f64 fallback). Only lanes in the `active` mask given are ever set.
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct Hits8 {
+    pub hit: u32,
+    pub exact: u32,
+    pub t: [f32; 8],
+    pub u: [f32; 8],
+    pub v: [f32; 8],
+}
+
+/// [`intersect_k`] on the eight triangles of `b` at once (the lanes in `active`), in AVX2 with
+/// the same operations in the same order, so every lane that [`Hits8::hit`] reports carries the
+/// scalar test's bits. FMA is never used here: the scalar test rounds each product.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+pub(crate) fn intersect8_avx2<const KZ: usize>(
+    r: &PreparedRay,
+    b: &TriBlock,
+    active: u32,
+    tmax: f32,
+) -> Hits8 {
+    use std::arch::x86_64::*;
+    let kx = (KZ + 1) % 3;
+    let ky = (KZ + 2) % 3;
+    // SAFETY: `TriBlock` is 32-byte aligned and each row is 8 f32s (32 bytes).
+    #[allow(unsafe_code)]
+    let ld = |k: usize| unsafe { _mm256_load_ps(b.c[k].as_ptr()) };
+    let (ox, oy, oz) = (
+        _mm256_set1_ps(r.o[kx]),
+        _mm256_set1_ps(r.o[ky]),
+        _mm256_set1_ps(r.o[KZ]),
+    );
+    let (sx, sy, sz) = (
+        _mm256_set1_ps(r.s[0]),
+        _mm256_set1_ps(r.s[1]),
+        _mm256_set1_ps(r.s[2]),
+    );
+    let az = _mm256_sub_ps(ld(KZ), oz);
+    let bz = _mm256_sub_ps(ld(3 + KZ), oz);
+    let cz = _mm256_sub_ps(ld(6 + KZ), oz);
+    let ax = _mm256_sub_ps(_mm256_sub_ps(ld(kx), ox), _mm256_mul_ps(sx, az));
+    let ay = _mm256_sub_ps(_mm256_sub_ps(ld(ky), oy), _mm256_mul_ps(sy, az));
+    let bx = _mm256_sub_ps(_mm256_sub_ps(ld(3 + kx), ox), _mm256_mul_ps(sx, bz));
+    let by = _mm256_sub_ps(_mm256_sub_ps(ld(3 + ky), oy), _mm256_mul_ps(sy, bz));
+    let cx = _mm256_sub_ps(_mm256_sub_ps(ld(6 + kx), ox), _mm256_mul_ps(sx, cz));
+    let cy = _mm256_sub_ps(_mm256_sub_ps(ld(6 + ky), oy), _mm256_mul_ps(sy, cz));
+    let u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
+    let wv = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
+    let w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
+    let zero = _mm256_setzero_ps();
+    let eq0 = _mm256_or_ps(
+        _mm256_or_ps(
+            _mm256_cmp_ps::<_CMP_EQ_OQ>(u, zero),
+            _mm256_cmp_ps::<_CMP_EQ_OQ>(wv, zero),
+        ),
+        _mm256_cmp_ps::<_CMP_EQ_OQ>(w, zero),
+    );
+    let neg = _mm256_or_ps(
+        _mm256_or_ps(
+            _mm256_cmp_ps::<_CMP_LT_OQ>(u, zero),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(wv, zero),
+        ),
+        _mm256_cmp_ps::<_CMP_LT_OQ>(w, zero),
+    );
+    let pos = _mm256_or_ps(
+        _mm256_or_ps(
+            _mm256_cmp_ps::<_CMP_GT_OQ>(u, zero),
+            _mm256_cmp_ps::<_CMP_GT_OQ>(wv, zero),
+        ),
+        _mm256_cmp_ps::<_CMP_GT_OQ>(w, zero),
+    );
+    let exact = _mm256_movemask_ps(eq0) as u32 & active;
+    let inside = active & !exact & !(_mm256_movemask_ps(_mm256_and_ps(neg, pos)) as u32);
+    if inside == 0 {
+        return Hits8 {
+            hit: 0,
+            exact,
+            t: [0.0; 8],
+            u: [0.0; 8],
+            v: [0.0; 8],
+        };
+    }
+    let det = _mm256_add_ps(_mm256_add_ps(u, wv), w);
+    let t_scaled = _mm256_mul_ps(
+        _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(wv, bz)),
+            _mm256_mul_ps(w, cz),
+        ),
+        sz,
+    );
+    let inv_det = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+    let t = _mm256_mul_ps(t_scaled, inv_det);
+    let ok = _mm256_and_ps(
+        _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero),
+            _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero),
+        ),
+        _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
+    );
+    let hit = inside & _mm256_movemask_ps(ok) as u32;
+    let mut out = Hits8 {
+        hit,
+        exact,
+        t: [0.0; 8],
+        u: [0.0; 8],
+        v: [0.0; 8],
+    };
+    if hit != 0 {
+        // SAFETY: each destination holds 8 f32s; unaligned stores.
+        #[allow(unsafe_code)]
+        unsafe {
+            _mm256_storeu_ps(out.t.as_mut_ptr(), t);
+            _mm256_storeu_ps(out.u.as_mut_ptr(), _mm256_mul_ps(wv, inv_det));
+            _mm256_storeu_ps(out.v.as_mut_ptr(), _mm256_mul_ps(w, inv_det));
+        }
+    }
+    out
+}
+
 /// Packs a triangle into 9 floats.
 #[inline]
 pub(crate) fn pack(t: &[glam::DVec3; 3]) -> [f32; 9] {
@@ -182,6 +336,75 @@ mod tests {
         assert!(intersect(&up, &tri(), 1.0).is_none());
         let away = PreparedRay::new(Vec3::new(0.25, 0.25, 1.0), Vec3::new(0.0, 0.0, 1.0), 10.0);
         assert!(intersect(&away, &tri(), away.tmax).is_none());
+    }
+
+    /// The eight-wide test against the scalar one, lane by lane, to the bit: on small-integer
+    /// triangles hit by rays from integer points (so edge functions are often exactly zero and
+    /// the lanes go to the scalar fallback), random triangles and rays, axis-parallel rays,
+    /// inactive lanes and a `tmax` that cuts hits off.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn eight_wide_test_matches_scalar_to_the_bit() {
+        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
+            return;
+        }
+        let mut rng = crate::sampling::Rng::new(17);
+        let small = |rng: &mut crate::sampling::Rng| (rng.next_u64() % 5) as f32 - 2.0;
+        let (mut hits, mut exact) = (0usize, 0usize);
+        for round in 0..4000 {
+            let int = round % 2 == 0;
+            let mut b = TriBlock::EMPTY;
+            for j in 0..8 {
+                let t: [f32; 9] = std::array::from_fn(|_| {
+                    if int {
+                        small(&mut rng)
+                    } else {
+                        rng.next_f64() as f32 * 2.0 - 1.0
+                    }
+                });
+                b.set(j, &t);
+            }
+            let o = Vec3::from_array(std::array::from_fn(|_| {
+                if int {
+                    small(&mut rng) * 0.5
+                } else {
+                    rng.next_f64() as f32 * 4.0 - 2.0
+                }
+            }));
+            let d = match round % 5 {
+                0 => Vec3::Z,
+                1 => -Vec3::X,
+                _ => Vec3::from_array(std::array::from_fn(|_| rng.next_f64() as f32 - 0.5)),
+            };
+            let tmax = if round % 3 == 0 { 1.5 } else { f32::INFINITY };
+            let r = PreparedRay::new(o, d, tmax);
+            let active = (rng.next_u64() & 0xff) as u32 | 1;
+            // SAFETY: AVX2 and FMA were detected above.
+            #[allow(unsafe_code)]
+            let h = match r.kz {
+                0 => unsafe { intersect8_avx2::<0>(&r, &b, active, tmax) },
+                1 => unsafe { intersect8_avx2::<1>(&r, &b, active, tmax) },
+                _ => unsafe { intersect8_avx2::<2>(&r, &b, active, tmax) },
+            };
+            assert_eq!(h.hit & h.exact, 0);
+            assert_eq!((h.hit | h.exact) & !active, 0);
+            for j in 0..8 {
+                if active >> j & 1 == 0 || h.exact >> j & 1 == 1 {
+                    exact += (h.exact >> j & 1) as usize;
+                    continue;
+                }
+                let s = intersect(&r, &b.get(j), tmax)
+                    .map(|(t, u, v)| (t.to_bits(), u.to_bits(), v.to_bits()));
+                let w = (h.hit >> j & 1 == 1)
+                    .then(|| (h.t[j].to_bits(), h.u[j].to_bits(), h.v[j].to_bits()));
+                assert_eq!(s, w, "round {round} lane {j}");
+                hits += s.is_some() as usize;
+            }
+        }
+        assert!(
+            hits > 400 && exact > 400,
+            "{hits} hits, {exact} exact lanes"
+        );
     }
 
     #[test]
