@@ -1,0 +1,215 @@
+//! Tests of the BVH: AVX2 against portable traversals and node tests, the block layout, the
+//! flat path for small scenes.
+
+use super::node::*;
+use super::*;
+use crate::visibility::workloads::{icosphere, random_rays};
+
+/// Whole traversals, AVX2 against the portable fallback (what a CPU without AVX2/FMA
+/// runs): the same answer for every ray, occlusion with and without ignored ids, closest
+/// hit to the bit, on an icosphere from inside and outside, with and without a `tmax`.
+#[test]
+fn avx2_traversal_matches_portable() {
+    if !detect_simd() {
+        return;
+    }
+    let tris = icosphere(4);
+    let ids: Vec<u32> = (0..tris.len() as u32).map(|k| k / 2).collect();
+    let simd = Bvh::build(&tris, &ids);
+    let mut portable = Bvh::build(&tris, &ids);
+    portable.simd = false;
+    let mut rays = random_rays(3000, 11);
+    for (k, r) in rays.iter_mut().enumerate() {
+        if k % 3 == 0 {
+            r.tmax = 0.7;
+        }
+    }
+    let n = rays.len();
+    let ign_occ: Vec<[u32; 2]> = (0..n)
+        .map(|k| {
+            if k % 2 == 0 {
+                [u32::MAX; 2]
+            } else {
+                [k as u32 % 300, 7]
+            }
+        })
+        .collect();
+    let ign_hit: Vec<u32> = (0..n)
+        .map(|k| if k % 2 == 0 { u32::MAX } else { k as u32 % 300 })
+        .collect();
+    let (mut oa, mut ob) = (vec![false; n], vec![false; n]);
+    simd.occluded_chunk(&rays, &ign_occ, &mut oa);
+    portable.occluded_chunk(&rays, &ign_occ, &mut ob);
+    assert_eq!(oa, ob);
+    assert!(oa.iter().any(|&o| o) && oa.iter().any(|&o| !o));
+    let (mut ha, mut hb) = (vec![None; n], vec![None; n]);
+    simd.closest_chunk(&rays, &ign_hit, &mut ha);
+    portable.closest_chunk(&rays, &ign_hit, &mut hb);
+    let key = |bvh: &Bvh, h: &Option<LeafHit>| {
+        h.map(|h| {
+            (
+                bvh.orig(h.prim),
+                h.t.to_bits(),
+                h.u.to_bits(),
+                h.v.to_bits(),
+            )
+        })
+    };
+    let mut hits = 0;
+    for k in 0..n {
+        assert_eq!(key(&simd, &ha[k]), key(&portable, &hb[k]), "ray {k}");
+        hits += ha[k].is_some() as usize;
+    }
+    assert!(hits > n / 10, "{hits} of {n}");
+}
+
+/// A small scene ([`Flat`], no tree): AVX2 against portable to the bit, and against the
+/// tree (the same occlusion and hit distance for every ray; ties on a shared edge may pick
+/// either triangle).
+#[test]
+fn flat_small_scenes_match_portable_and_the_tree() {
+    let mut tris = icosphere(0);
+    let inner: Vec<[DVec3; 3]> = icosphere(0).iter().map(|t| t.map(|v| v * 0.5)).collect();
+    tris.extend_from_slice(&inner[..15]);
+    assert!(tris.len() <= FLAT_MAX);
+    let ids: Vec<u32> = (0..tris.len() as u32).map(|k| k / 3).collect();
+    let flat = Bvh::build(&tris, &ids);
+    assert!(flat.flat.is_some());
+    let mut tree = flat.clone();
+    tree.flat = None;
+    let mut portable = flat.clone();
+    portable.simd = false;
+    let mut rays = random_rays(4000, 5);
+    for (k, r) in rays.iter_mut().enumerate() {
+        if k % 3 == 0 {
+            r.tmax = 0.8;
+        }
+    }
+    let n = rays.len();
+    let ign2: Vec<[u32; 2]> = (0..n as u32)
+        .map(|k| {
+            if k % 2 == 0 {
+                [u32::MAX; 2]
+            } else {
+                [k % 12, 3]
+            }
+        })
+        .collect();
+    let ign1: Vec<u32> = ign2.iter().map(|g| g[0]).collect();
+    let occ = |b: &Bvh| {
+        let mut o = vec![false; n];
+        b.occluded_chunk(&rays, &ign2, &mut o);
+        o
+    };
+    let hit = |b: &Bvh| {
+        let mut h = vec![None; n];
+        b.closest_chunk(&rays, &ign1, &mut h);
+        h
+    };
+    let (of, ot, op) = (occ(&flat), occ(&tree), occ(&portable));
+    assert_eq!(of, ot);
+    assert_eq!(of, op);
+    assert!(of.iter().any(|&o| o) && of.iter().any(|&o| !o));
+    let (hf, ht, hp) = (hit(&flat), hit(&tree), hit(&portable));
+    let key = |b: &Bvh, h: &Option<LeafHit>| {
+        h.map(|h| (b.orig(h.prim), h.t.to_bits(), h.u.to_bits(), h.v.to_bits()))
+    };
+    let mut hits = 0;
+    for k in 0..n {
+        assert_eq!(key(&flat, &hf[k]), key(&portable, &hp[k]), "ray {k}");
+        assert_eq!(
+            hf[k].map(|h| h.t.to_bits()),
+            ht[k].map(|h| h.t.to_bits()),
+            "ray {k}"
+        );
+        if let Some(h) = hf[k] {
+            assert_ne!(flat.id(h.prim), ign1[k]);
+            hits += 1;
+        }
+    }
+    assert!(hits > n / 10, "{hits} of {n}");
+}
+
+/// The block layout: every node's leaf triangles start a block, every kept triangle sits in
+/// exactly one lane with its packed coordinates and id, unused lanes are empty and
+/// `NO_ID`, and the padding stays modest (printed for the record).
+#[test]
+fn leaf_blocks_hold_each_triangle_once() {
+    let mut tris = icosphere(4);
+    tris[5][1].x = f64::NAN; // left out of the tree
+    let ids: Vec<u32> = (0..tris.len() as u32).map(|k| k / 2).collect();
+    let bvh = Bvh::build(&tris, &ids);
+    assert_eq!(bvh.orig.len(), bvh.blocks.len() * 8);
+    assert_eq!(bvh.ids.len(), bvh.orig.len());
+    let mut seen = vec![0u32; tris.len()];
+    for (p, &o) in bvh.orig.iter().enumerate() {
+        let lane = bvh.blocks[p / 8].get(p % 8);
+        if o == u32::MAX {
+            assert_eq!(bvh.ids[p], super::super::NO_ID);
+            assert!(lane.iter().all(|c| c.is_nan()));
+            continue;
+        }
+        seen[o as usize] += 1;
+        assert_eq!(lane, pack(&tris[o as usize]));
+        assert_eq!(bvh.ids[p], ids[o as usize]);
+    }
+    for (k, &n) in seen.iter().enumerate() {
+        assert_eq!(n, (k != 5) as u32, "triangle {k}");
+    }
+    for node in &bvh.nodes {
+        if (0..8).any(|ch| node.is_leaf(ch) && !node.is_child_empty(ch)) {
+            assert_eq!(node.primitive_base_idx % 8, 0);
+        }
+    }
+    let lanes = bvh.orig.len() as f64 / (tris.len() - 1) as f64;
+    eprintln!(
+        "{} triangles in {} lanes ({lanes:.2}x)",
+        tris.len() - 1,
+        bvh.orig.len()
+    );
+    assert!(lanes < 2.5, "{lanes}");
+}
+
+/// The AVX2 node test gives the portable one's mask and entry distances bit for bit, on
+/// every node of an icosphere BVH against random rays (including axis-parallel ones).
+#[test]
+fn avx2_node_test_matches_portable() {
+    if !detect_simd() {
+        return;
+    }
+    let bvh = Bvh::build(&icosphere(3), &[]);
+    let mut rays = random_rays(200, 7);
+    for k in 0..3 {
+        let mut d = [0.0f32; 3];
+        d[k] = if k == 1 { -1.0 } else { 1.0 };
+        rays.push(crate::visibility::Ray {
+            origin: glam::Vec3::new(0.1, -0.2, 0.05),
+            dir: glam::Vec3::from_array(d),
+            tmax: f32::INFINITY,
+        });
+    }
+    for ray in &rays {
+        let r = PreparedRay::new(ray.origin, ray.dir, ray.tmax);
+        let nr = NodeRay::new(&r);
+        for node in &bvh.nodes {
+            for tmax in [r.tmax, 0.5] {
+                let (m0, t0) = node_dists(node, &r, tmax);
+                // SAFETY: AVX2 and FMA were detected above.
+                #[allow(unsafe_code)]
+                let (m1, t1) = unsafe { node_dists_avx2(node, &nr, tmax) };
+                assert_eq!(m0, m1);
+                for oct in [0u32, 0x0101_0101, 0x0606_0606, 0x0707_0707] {
+                    #[allow(unsafe_code)]
+                    // SAFETY: AVX2 and FMA were detected above.
+                    let h1 = unsafe { node_hitmask_avx2(node, &nr, oct, tmax) };
+                    assert_eq!(node_hitmask(node, &r, oct, tmax), h1);
+                }
+                for i in 0..8 {
+                    if m0 >> i & 1 == 1 {
+                        assert_eq!(t0[i].to_bits(), t1[i].to_bits());
+                    }
+                }
+            }
+        }
+    }
+}
