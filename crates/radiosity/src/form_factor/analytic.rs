@@ -298,19 +298,57 @@ pub fn atan2_nonneg(y: f64, x: f64) -> f64 {
     }
 }
 
+/// The parts of [`point_to_polygon`] that depend on the polygon only, computed once for many
+/// points (the direct-light estimators call it once per sample).
+#[derive(Clone, Copy, Debug)]
+pub struct PolygonFrame {
+    /// Unit normal.
+    nq: DVec3,
+    /// Vertex mean.
+    cq: DVec3,
+    /// Largest distance of a vertex from `cq`.
+    rq: f64,
+    /// `cq.abs().max_element()`.
+    cmax: f64,
+}
+
+impl PolygonFrame {
+    /// `None` for fewer than 3 vertices or no normal (the factor is then 0).
+    pub fn new(q: &[DVec3]) -> Option<PolygonFrame> {
+        let nq = geometry::normal(q);
+        if q.len() < 3 || nq == DVec3::ZERO {
+            return None;
+        }
+        let cq = mean(q);
+        Some(PolygonFrame {
+            nq,
+            cq,
+            rq: radius(q, cq),
+            cmax: cq.abs().max_element(),
+        })
+    }
+}
+
 /// Form factor from a differential area at `x` with normal `n` (any length) to the convex
 /// polygon `q`, unoccluded: 0 when `x` is not in front of `q`; `q` is clipped to the half-space
 /// in front of `x`.
 #[inline]
 pub fn point_to_polygon(x: DVec3, n: DVec3, q: &[DVec3]) -> f64 {
+    match PolygonFrame::new(q) {
+        Some(f) => point_to_framed_polygon(x, n, q, &f),
+        None => 0.0,
+    }
+}
+
+/// [`point_to_polygon`] with `frame = PolygonFrame::new(q)` computed beforehand (the same bits).
+#[inline]
+pub fn point_to_framed_polygon(x: DVec3, n: DVec3, q: &[DVec3], frame: &PolygonFrame) -> f64 {
     let n = n.normalize_or_zero();
-    let nq = geometry::normal(q);
-    if q.len() < 3 || n == DVec3::ZERO || nq == DVec3::ZERO {
+    if n == DVec3::ZERO {
         return 0.0;
     }
-    let cq = mean(q);
-    let rq = radius(q, cq);
-    let tol = 1e-12 * rq + 1e-15 * cq.abs().max_element().max(x.abs().max_element());
+    let PolygonFrame { nq, cq, rq, cmax } = *frame;
+    let tol = 1e-12 * rq + 1e-15 * cmax.max(x.abs().max_element());
     if nq.dot(x - cq) <= tol {
         return 0.0;
     }

@@ -53,6 +53,9 @@ pub const SHOOT_BLOCK: usize = 1 << 22;
 /// Rays per parallel task.
 const TASK_RAYS: u32 = 2048;
 
+/// Rays made and traced at a time by one task ([`RayTransport::trace_run`]).
+const TRACE_RUN: usize = 64;
+
 /// No element: a miss or a back-face hit.
 const NONE: u32 = u32::MAX;
 
@@ -142,6 +145,8 @@ struct EmitterTri {
     /// Its mean over the channels (the density of the triangle's weight per unit area).
     e_mean: f64,
     area: f64,
+    /// For the point-to-triangle factor.
+    frame: analytic::PolygonFrame,
 }
 
 impl Emitters {
@@ -167,6 +172,9 @@ impl Emitters {
                 let e_mean = e.element_sum() / 3.0;
                 let area = geometry::area(&tri);
                 let w = area * e_mean;
+                let Some(frame) = analytic::PolygonFrame::new(&tri) else {
+                    continue;
+                };
                 if w > 0.0 {
                     out.total += w;
                     out.cdf.push(out.total);
@@ -177,6 +185,7 @@ impl Emitters {
                         e,
                         e_mean,
                         area,
+                        frame,
                     });
                 }
             }
@@ -350,37 +359,65 @@ impl<'a> RayTransport<'a> {
         }
     }
 
-    /// The element a cosine ray from `o` lands on (front side), for the 4D point `p`.
+    /// The elements that cosine rays from `o` land on (front side; [`NONE`] for none), for the
+    /// points `first..first + count` of `seq`, handed to `hit` in order. Rays are made and
+    /// traced [`TRACE_RUN`] at a time (one call into the traversal for each run).
     #[inline(always)]
-    fn trace(&self, o: &Origin, p: [f64; 4]) -> u32 {
-        let x = sampling::point_on_polygon(&o.v[..o.len], p[0], p[1]) + o.lift * o.n;
-        let d = cosine_direction(o.n, o.t, o.s, p[2], p[3]);
-        let ray = Ray {
-            origin: x.as_vec3(),
-            dir: d.as_vec3(),
+    fn trace_run(
+        &self,
+        o: &Origin,
+        seq: &Sequence,
+        first: u32,
+        count: u32,
+        mut hit: impl FnMut(u32),
+    ) {
+        let mut rays = [Ray {
+            origin: glam::Vec3::ZERO,
+            dir: glam::Vec3::ZERO,
             tmax: f32::MAX,
-        };
-        match &self.target {
-            Target::Surfaces { vis, locator } => match vis.closest_hit(&ray, o.surface) {
-                Some(h) => {
-                    let mut hs = SurfaceId(h.id);
-                    if self.surface_normal[hs.index()].dot(d) >= 0.0 {
-                        // The back of a face: the other side of a two-sided surface, or
-                        // absorbed.
-                        match self.mesh.twin(hs) {
-                            Some(t) => hs = t,
-                            None => return NONE,
+        }; TRACE_RUN];
+        let mut dirs = [DVec3::ZERO; TRACE_RUN];
+        let mut hits = [None; TRACE_RUN];
+        let ignore = [o.surface; TRACE_RUN];
+        let mut r0 = 0;
+        while r0 < count {
+            let m = (count - r0).min(TRACE_RUN as u32) as usize;
+            for (k, (ray, dir)) in rays[..m].iter_mut().zip(&mut dirs[..m]).enumerate() {
+                let p = seq.point(first + r0 + k as u32);
+                let x = sampling::point_on_polygon(&o.v[..o.len], p[0], p[1]) + o.lift * o.n;
+                let d = cosine_direction(o.n, o.t, o.s, p[2], p[3]);
+                *ray = Ray {
+                    origin: x.as_vec3(),
+                    dir: d.as_vec3(),
+                    tmax: f32::MAX,
+                };
+                *dir = d;
+            }
+            let (vis, locator) = match &self.target {
+                Target::Surfaces { vis, locator } => (*vis, Some(locator)),
+                Target::Elements { vis } => (vis, None),
+            };
+            vis.closest_hit_chunk(&rays[..m], &ignore[..m], &mut hits[..m]);
+            for ((h, ray), &d) in hits[..m].iter().zip(&rays[..m]).zip(&dirs[..m]) {
+                hit(match (h, locator) {
+                    (Some(h), Some(locator)) => 'e: {
+                        let mut hs = SurfaceId(h.id);
+                        if self.surface_normal[hs.index()].dot(d) >= 0.0 {
+                            // The back of a face: the other side of a two-sided surface, or
+                            // absorbed.
+                            match self.mesh.twin(hs) {
+                                Some(t) => hs = t,
+                                None => break 'e NONE,
+                            }
                         }
+                        let x = ray.origin.as_dvec3() + ray.dir.as_dvec3() * h.t as f64;
+                        locator.element(hs, x).0
                     }
-                    let hit = ray.origin.as_dvec3() + ray.dir.as_dvec3() * h.t as f64;
-                    locator.element(hs, hit).0
-                }
-                None => NONE,
-            },
-            Target::Elements { vis } => match vis.closest_hit(&ray, o.surface) {
-                Some(h) if self.mesh.normal[h.id as usize].dot(d) < 0.0 => h.id,
-                _ => NONE,
-            },
+                    (Some(h), None) if self.mesh.normal[h.id as usize].dot(d) < 0.0 => h.id,
+                    _ => NONE,
+                });
+            }
+            r0 += m as u32;
         }
     }
 
@@ -434,9 +471,12 @@ impl<'a> RayTransport<'a> {
                     crate::simd::run(
                         #[inline(always)]
                         || {
-                            for (r, o) in out.iter_mut().enumerate() {
-                                *o = self.trace(&origin, seq.point(k0 + r as u32));
-                            }
+                            let mut slots = out.iter_mut();
+                            self.trace_run(&origin, &seq, k0, slots.len() as u32, |h| {
+                                if let Some(o) = slots.next() {
+                                    *o = h;
+                                }
+                            });
                         },
                     );
                 });
@@ -490,12 +530,11 @@ impl<'a> RayTransport<'a> {
                     #[inline(always)]
                     || {
                         let mut sum = DVec3::ZERO;
-                        for r in 0..ki {
-                            let h = self.trace(&origin, seq.point(r));
+                        self.trace_run(&origin, &seq, 0, ki, |h| {
                             if h != NONE {
                                 sum += value[h as usize];
                             }
-                        }
+                        });
                         sum
                     },
                 );
@@ -567,7 +606,7 @@ impl<'a> RayTransport<'a> {
                 .partition_point(|&c| c <= u)
                 .min(emitters.tris.len() - 1);
             let tri = &emitters.tris[idx];
-            let f = analytic::point_to_polygon(x, n_i, &tri.v);
+            let f = analytic::point_to_framed_polygon(x, n_i, &tri.v, &tri.frame);
             if f <= 0.0 {
                 continue;
             }

@@ -143,6 +143,27 @@ impl Visibility {
             .for_each(|((o, r), ig)| self.bvh.occluded_chunk(r, ig, o));
     }
 
+    /// [`Self::closest_hit`] for a run of rays on this thread (one call into the traversal
+    /// for the lot: cheaper than a call per ray), `out[k]` for `rays[k]` with `ignore[k]` (up to
+    /// the shortest of the three slices).
+    pub fn closest_hit_chunk(&self, rays: &[Ray], ignore: &[u32], out: &mut [Option<Hit>]) {
+        // Small runs: the leaf-hit buffer is initialised per run.
+        const RUN: usize = 64;
+        let n = rays.len().min(ignore.len()).min(out.len());
+        for ((o, r), ig) in out[..n]
+            .chunks_mut(RUN)
+            .zip(rays[..n].chunks(RUN))
+            .zip(ignore[..n].chunks(RUN))
+        {
+            let mut leaf = [None; RUN];
+            let leaf = &mut leaf[..o.len()];
+            self.bvh.closest_chunk(r, ig, leaf);
+            for (dst, src) in o.iter_mut().zip(leaf.iter()) {
+                *dst = src.map(|h| self.hit(h));
+            }
+        }
+    }
+
     /// [`Self::closest_hit`] for many rays in parallel: `out[k]` for `rays[k]` with
     /// `ignore[k]` (up to the shortest of the three slices).
     pub fn closest_hit_batch(&self, rays: &[Ray], ignore: &[u32], out: &mut [Option<Hit>]) {
@@ -151,14 +172,7 @@ impl Visibility {
             .par_chunks_mut(CHUNK)
             .zip(rays[..n].par_chunks(CHUNK))
             .zip(ignore[..n].par_chunks(CHUNK))
-            .for_each(|((o, r), ig)| {
-                let mut leaf = [None; CHUNK];
-                let leaf = &mut leaf[..o.len()];
-                self.bvh.closest_chunk(r, ig, leaf);
-                for (dst, src) in o.iter_mut().zip(leaf.iter()) {
-                    *dst = src.map(|h| self.hit(h));
-                }
-            });
+            .for_each(|((o, r), ig)| self.closest_hit_chunk(r, ig, o));
     }
 
     /// Conservative convex-region query: whether any triangle whose id is not in `ignore` may
