@@ -360,8 +360,10 @@ impl<'a> RayTransport<'a> {
     }
 
     /// The elements that cosine rays from `o` land on (front side; [`NONE`] for none), for the
-    /// points `first..first + count` of `seq`, handed to `hit` in order. Rays are made and
-    /// traced [`TRACE_RUN`] at a time (one call into the traversal for each run).
+    /// points `first..first + count` of `seq`, handed to `hits` in order a run at a time. Rays
+    /// are made and traced [`TRACE_RUN`] at a time (one call into the traversal for each run,
+    /// and the caller's reads of the elements hit come together, where the memory system
+    /// overlaps them).
     #[inline(always)]
     fn trace_run(
         &self,
@@ -369,7 +371,7 @@ impl<'a> RayTransport<'a> {
         seq: &Sequence,
         first: u32,
         count: u32,
-        mut hit: impl FnMut(u32),
+        mut hits_of_run: impl FnMut(&[u32]),
     ) {
         let mut rays = [Ray {
             origin: glam::Vec3::ZERO,
@@ -378,6 +380,7 @@ impl<'a> RayTransport<'a> {
         }; TRACE_RUN];
         let mut dirs = [DVec3::ZERO; TRACE_RUN];
         let mut hits = [None; TRACE_RUN];
+        let mut elements = [NONE; TRACE_RUN];
         let ignore = [o.surface; TRACE_RUN];
         let mut r0 = 0;
         while r0 < count {
@@ -398,8 +401,13 @@ impl<'a> RayTransport<'a> {
                 Target::Elements { vis } => (vis, None),
             };
             vis.closest_hit_chunk(&rays[..m], &ignore[..m], &mut hits[..m]);
-            for ((h, ray), &d) in hits[..m].iter().zip(&rays[..m]).zip(&dirs[..m]) {
-                hit(match (h, locator) {
+            for (((e, h), ray), &d) in elements[..m]
+                .iter_mut()
+                .zip(&hits[..m])
+                .zip(&rays[..m])
+                .zip(&dirs[..m])
+            {
+                *e = match (h, locator) {
                     (Some(h), Some(locator)) => 'e: {
                         let mut hs = SurfaceId(h.id);
                         if self.surface_normal[hs.index()].dot(d) >= 0.0 {
@@ -415,8 +423,9 @@ impl<'a> RayTransport<'a> {
                     }
                     (Some(h), None) if self.mesh.normal[h.id as usize].dot(d) < 0.0 => h.id,
                     _ => NONE,
-                });
+                };
             }
+            hits_of_run(&elements[..m]);
             r0 += m as u32;
         }
     }
@@ -471,11 +480,10 @@ impl<'a> RayTransport<'a> {
                     crate::simd::run(
                         #[inline(always)]
                         || {
-                            let mut slots = out.iter_mut();
-                            self.trace_run(&origin, &seq, k0, slots.len() as u32, |h| {
-                                if let Some(o) = slots.next() {
-                                    *o = h;
-                                }
+                            let mut at = 0;
+                            self.trace_run(&origin, &seq, k0, out.len() as u32, |run| {
+                                out[at..at + run.len()].copy_from_slice(run);
+                                at += run.len();
                             });
                         },
                     );
@@ -530,9 +538,11 @@ impl<'a> RayTransport<'a> {
                     #[inline(always)]
                     || {
                         let mut sum = DVec3::ZERO;
-                        self.trace_run(&origin, &seq, 0, ki, |h| {
-                            if h != NONE {
-                                sum += value[h as usize];
+                        self.trace_run(&origin, &seq, 0, ki, |run| {
+                            for &h in run {
+                                if h != NONE {
+                                    sum += value[h as usize];
+                                }
                             }
                         });
                         sum
