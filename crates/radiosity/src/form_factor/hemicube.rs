@@ -808,7 +808,7 @@ impl Hemicube {
     /// Errors: `res` odd, below 2 or above 4096; a mesh of `2^30` elements or more.
     pub fn new(mesh: &Mesh, params: HemicubeParams) -> Result<Hemicube> {
         let res = params.res;
-        if res < 2 || res % 2 != 0 || res > MAX_RES {
+        if res < 2 || !res.is_multiple_of(2) || res > MAX_RES {
             return Err(Error::InvalidArgument(format!(
                 "hemicube resolution must be even and in 2..={MAX_RES}, got {res}"
             )));

@@ -264,7 +264,7 @@ fn push_view<'a>(
     data: impl Iterator<Item = &'a f32>,
     target: u32,
 ) -> usize {
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let start = bin.len();

@@ -690,7 +690,7 @@ mod tests {
     fn rle_round_trip() {
         let data: Vec<u8> = (0..1000)
             .map(|i: u32| {
-                if (i / 50) % 2 == 0 {
+                if (i / 50).is_multiple_of(2) {
                     7
                 } else {
                     (i * 37 % 251) as u8

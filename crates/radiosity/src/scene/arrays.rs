@@ -52,7 +52,7 @@ pub fn from_arrays(source: &str, a: &Arrays) -> Result<Scene> {
             a.width
         )));
     }
-    if a.faces.len() % a.width != 0 {
+    if !a.faces.len().is_multiple_of(a.width) {
         return Err(bad(format!(
             "faces: {} indices are not rows of {}",
             a.faces.len(),

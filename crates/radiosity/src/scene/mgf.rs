@@ -487,7 +487,7 @@ impl<'r> Reader<'r> {
                         normalise(c).ok_or_else(|| err(s, format!("cct {t}: no visible light")))?;
                 }
                 "cmix" => {
-                    if args.is_empty() || args.len() % 2 != 0 {
+                    if args.is_empty() || !args.len().is_multiple_of(2) {
                         return Err(err(s, "cmix needs weight/colour pairs"));
                     }
                     let mut sum = DVec3::ZERO;

@@ -145,8 +145,8 @@ struct EmitterTri {
     /// Its mean over the channels (the density of the triangle's weight per unit area).
     e_mean: f64,
     area: f64,
-    /// For the point-to-triangle factor.
-    frame: analytic::PolygonFrame,
+    /// For the point-to-triangle factor (`None`: no normal, the factor is 0).
+    frame: Option<analytic::PolygonFrame>,
 }
 
 impl Emitters {
@@ -172,9 +172,7 @@ impl Emitters {
                 let e_mean = e.element_sum() / 3.0;
                 let area = geometry::area(&tri);
                 let w = area * e_mean;
-                let Some(frame) = analytic::PolygonFrame::new(&tri) else {
-                    continue;
-                };
+                let frame = analytic::PolygonFrame::new(&tri);
                 if w > 0.0 {
                     out.total += w;
                     out.cdf.push(out.total);
@@ -616,7 +614,10 @@ impl<'a> RayTransport<'a> {
                 .partition_point(|&c| c <= u)
                 .min(emitters.tris.len() - 1);
             let tri = &emitters.tris[idx];
-            let f = analytic::point_to_framed_polygon(x, n_i, &tri.v, &tri.frame);
+            let f = match &tri.frame {
+                Some(frame) => analytic::point_to_framed_polygon(x, n_i, &tri.v, frame),
+                None => 0.0,
+            };
             if f <= 0.0 {
                 continue;
             }
@@ -675,6 +676,66 @@ mod tests {
                 };
                 assert!((x - r * phi.cos()).abs() < 2e-9 && (y - r * phi.sin()).abs() < 2e-9);
             }
+        }
+    }
+
+    /// `trace_run` (rays made and traced a run at a time) against one ray at a time through
+    /// `Visibility::closest_hit`, written out here: the same element for every ray, through
+    /// both BVHs, over runs that end mid-way (150 rays: 64 + 64 + 22), a hit or two seen.
+    #[test]
+    fn traced_runs_match_rays_one_at_a_time() {
+        let mesh = Mesh::subdivide(&testing::cornell_box(), MeshParams::Elements(300)).unwrap();
+        let vis = surface_vis(&mesh);
+        let over_surfaces = RayTransport::new(&mesh, &vis, None, Sampler::Sobol).unwrap();
+        let over_elements = RayTransport::over_elements(&mesh, &vis, None, Sampler::Random);
+        for rt in [&over_surfaces, &over_elements] {
+            let mut landed = 0;
+            for i in (0..mesh.len()).step_by(7) {
+                let o = rt.origin(i);
+                let seq = rt.sampler.sequence(mix64(11 ^ i as u64));
+                let mut got = Vec::new();
+                rt.trace_run(&o, &seq, 5, 150, |run| got.extend_from_slice(run));
+                assert_eq!(got.len(), 150);
+                for (r, &g) in got.iter().enumerate() {
+                    let p = seq.point(5 + r as u32);
+                    let x = sampling::point_on_polygon(&o.v[..o.len], p[0], p[1]) + o.lift * o.n;
+                    let d = cosine_direction(o.n, o.t, o.s, p[2], p[3]);
+                    let ray = Ray {
+                        origin: x.as_vec3(),
+                        dir: d.as_vec3(),
+                        tmax: f32::MAX,
+                    };
+                    let want = match &rt.target {
+                        Target::Surfaces { vis, locator } => match vis.closest_hit(&ray, o.surface)
+                        {
+                            Some(h) => {
+                                let mut hs = SurfaceId(h.id);
+                                let back = rt.surface_normal[hs.index()].dot(d) >= 0.0;
+                                match (back, mesh.twin(hs)) {
+                                    (false, _) => Some(hs),
+                                    (true, Some(t)) => {
+                                        hs = t;
+                                        Some(hs)
+                                    }
+                                    (true, None) => None,
+                                }
+                                .map_or(NONE, |hs| {
+                                    let y = ray.origin.as_dvec3() + ray.dir.as_dvec3() * h.t as f64;
+                                    locator.element(hs, y).0
+                                })
+                            }
+                            None => NONE,
+                        },
+                        Target::Elements { vis } => match vis.closest_hit(&ray, o.surface) {
+                            Some(h) if mesh.normal[h.id as usize].dot(d) < 0.0 => h.id,
+                            _ => NONE,
+                        },
+                    };
+                    assert_eq!(g, want, "element {i}, ray {r}");
+                    landed += (g != NONE) as usize;
+                }
+            }
+            assert!(landed > 1000, "{landed}");
         }
     }
 

@@ -7,7 +7,7 @@
 //! (PLOC, Meister & Bittner 2018, with reinsertion), traversed by our own loop with an 8-lane
 //! node test (AVX2 when the CPU has it, chosen at run time) and the watertight ray-triangle test
 //! of Woop, Benthin & Wald (JCGT 2013): a ray through an edge or vertex shared by two triangles
-//! always hits one of them. Details and build parameters are in `bvh.rs`; the brute-force
+//! always hits one of them. Details and build parameters are in `bvh/mod.rs`; the brute-force
 //! reference with identical answers is [`brute::BruteForce`].
 //!
 //! - Every triangle carries an id (the element or surface it belongs to); queries can ignore up
@@ -368,12 +368,21 @@ mod tests {
             targets.push((c + ring(k)) * 0.5);
             targets.push(c * 0.25 + ring(k) * 0.75);
         }
+        assert_no_leaks(&tris, &targets);
+        // A small grid: traced without the tree (the flat path), eight triangles at a time.
+        let (tris, targets) = grid(3);
+        assert!(tris.len() <= 48);
+        assert_no_leaks(&tris, &targets);
+    }
+
+    /// Rays aimed at `targets` (vertices and edge points of `tris`) from all sides all hit.
+    fn assert_no_leaks(tris: &[[DVec3; 3]], targets: &[DVec3]) {
         let ids: Vec<u32> = (0..tris.len() as u32).collect();
-        let vis = Visibility::build(&tris, &ids);
-        let bf = BruteForce::build(&tris, &ids);
+        let vis = Visibility::build(tris, &ids);
+        let bf = BruteForce::build(tris, &ids);
         let mut rng = Rng::new(7);
         let mut rays = Vec::new();
-        for &t in &targets {
+        for &t in targets {
             for _ in 0..24 {
                 // Origins on both sides, at grazing and steep angles.
                 let mut o = t + rng.dir() * (0.05 + 3.0 * rng.f64());

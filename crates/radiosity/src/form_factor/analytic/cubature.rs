@@ -155,7 +155,7 @@ fn kernel_cubature_n<const N: usize>(
     nq: DVec3,
     order: usize,
 ) -> f64 {
-    debug_assert!(order * order <= N && N % 4 == 0);
+    debug_assert!(order * order <= N && N.is_multiple_of(4));
     let mut pp = Points::<N>::new();
     let mut qq = Points::<N>::new();
     // Per-q-point: n_p . y and n_q . y.

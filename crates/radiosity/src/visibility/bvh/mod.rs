@@ -6,8 +6,8 @@
 //!   in the quantised node test can never cull a box the ray touches), PLOC with search radius
 //!   "medium", reinsertion ratio 0.25 (raised from 0.05: 5% fewer traversal instructions,
 //!   Cornell shadow rays +9%, about +25% build time), up to 3 triangles per leaf; parallel where
-//!   obvhs is. The triangles are then stored in leaf order (36 bytes each, plus id) so that a
-//!   leaf's triangles are contiguous.
+//!   obvhs is. Each node's leaf triangles are then stored together in whole blocks of eight (see
+//!   "Triangle test"), with their ids and build-input indices in lanes alongside.
 //! - Node test: all 8 children at once from the 8-bit quantised planes. With AVX2 + FMA
 //!   (detected at run time; the `avx2,fma` wrappers pass `SIMD = true`) it is written in
 //!   `std::arch` intrinsics (`slabs_avx2`: 8-lane plane decoding, slab test, hit mask by
@@ -20,7 +20,7 @@
 //!   FMA (portable path) that is a library call, slow but correct.
 //! - Closest hit (`traverse_closest`): near-to-far. The node test also returns the 8 entry
 //!   distances; hit leaf triangles are tested at once (a leaf whose entry lies beyond the hit
-//!   found so far is skipped), then the hit internal children still in range are sorted on
+//!   found before the node is skipped), then the hit internal children still in range are sorted on
 //!   (distance, node) keys packed in a u64; the nearest is visited next and the others pushed
 //!   far first, each culled on pop when a later hit lies in front of it. No id loads when
 //!   nothing is ignored (in the any-hit loop too). Any hit keeps the CWBVH octant order over
@@ -30,7 +30,9 @@
 //!   lanes of triangles on an icosphere), and a node's hit leaves are tested eight at a time in
 //!   AVX2 (`intersect8_avx2`, bit for bit the scalar test). On one thread, 1M rays: Cornell
 //!   shadow rays +27% occluded and +25% closest, Monte Carlo rays +16% / +8%, icosphere +5-10%
-//!   (answers identical).
+//!   (answers identical on those rays). Closest-hit ties (the same `t` to the bit, as on a
+//!   shared edge) go to the lowest leaf-order triangle of a node's blocks, and in [`Flat`]
+//!   scenes to the lowest of all: either triangle is a right answer.
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
 //! - Triangles with a non-finite f32 coordinate are left out of the tree (never hit, never
@@ -463,7 +465,7 @@ impl Bvh {
     fn closest_block<const KZ: usize, const SIMD: bool>(
         r: &PreparedRay,
         b: &TriBlock,
-        #[allow(unused_mut)] mut active: u32,
+        mut active: u32,
         tmax: &mut f32,
     ) -> Option<(u32, f32, f32)> {
         let mut best = None;
@@ -508,7 +510,7 @@ impl Bvh {
     fn any_block<const KZ: usize, const SIMD: bool>(
         r: &PreparedRay,
         b: &TriBlock,
-        #[allow(unused_mut)] mut active: u32,
+        mut active: u32,
         tmax: f32,
     ) -> bool {
         #[cfg(target_arch = "x86_64")]
@@ -873,5 +875,5 @@ impl<T: Copy> Stack<T> {
     }
 }
 
-#[cfg(all(test, target_arch = "x86_64"))]
+#[cfg(test)]
 mod tests;

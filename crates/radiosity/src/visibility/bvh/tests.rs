@@ -8,6 +8,7 @@ use crate::visibility::workloads::{icosphere, random_rays};
 /// Whole traversals, AVX2 against the portable fallback (what a CPU without AVX2/FMA
 /// runs): the same answer for every ray, occlusion with and without ignored ids, closest
 /// hit to the bit, on an icosphere from inside and outside, with and without a `tmax`.
+#[cfg(target_arch = "x86_64")]
 #[test]
 fn avx2_traversal_matches_portable() {
     if !detect_simd() {
@@ -172,6 +173,7 @@ fn leaf_blocks_hold_each_triangle_once() {
 
 /// The AVX2 node test gives the portable one's mask and entry distances bit for bit, on
 /// every node of an icosphere BVH against random rays (including axis-parallel ones).
+#[cfg(target_arch = "x86_64")]
 #[test]
 fn avx2_node_test_matches_portable() {
     if !detect_simd() {
