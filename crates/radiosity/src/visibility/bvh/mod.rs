@@ -33,6 +33,10 @@
 //!   (answers identical on those rays). Closest-hit ties (the same `t` to the bit, as on a
 //!   shared edge) go to the lowest leaf-order triangle of a node's blocks, and in [`Flat`]
 //!   scenes to the lowest of all: either triangle is a right answer.
+//! - Prefetch: the hit internal children of a node are prefetched when found (closest hit) or
+//!   all internal children when any is hit (any hit). Icosphere (82k triangles), 1M random
+//!   rays, one thread, 3 alternating runs: closest 5.74-5.83 -> 5.99-6.08 Mrays/s, any hit
+//!   6.84-6.89 -> 6.98-7.04.
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
 //! - Triangles with a non-finite f32 coordinate are left out of the tree (never hit, never
@@ -336,6 +340,15 @@ impl Bvh {
                 let d = tn[i as usize];
                 if d <= cut {
                     let idx = node.child_base_idx + (imask & ((1u32 << i) - 1)).count_ones();
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: a prefetch hint reads nothing; `idx` indexes `nodes`.
+                    #[allow(unsafe_code)]
+                    unsafe {
+                        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                        _mm_prefetch::<_MM_HINT_T0>(
+                            self.nodes.as_ptr().add(idx as usize).cast::<i8>(),
+                        );
+                    }
                     keys[k] = ((d.to_bits() as u64) << 32) | idx as u64;
                     k += 1;
                 }
@@ -422,6 +435,20 @@ impl Bvh {
                 #[cfg(not(target_arch = "x86_64"))]
                 let hm = node_hitmask(node, r, oct_inv4, tmax);
                 current = (node.child_base_idx, (hm & 0xff00_0000) | node.imask as u32);
+                #[cfg(target_arch = "x86_64")]
+                if hm & 0xff00_0000 != 0 {
+                    // The internal children are contiguous: ask for all of them (the hit ones
+                    // are usually visited before long; see the module notes).
+                    let first = node.child_base_idx as usize;
+                    for c in first..first + node.imask.count_ones() as usize {
+                        // SAFETY: a prefetch hint reads nothing; `c` indexes `nodes`.
+                        #[allow(unsafe_code)]
+                        unsafe {
+                            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                            _mm_prefetch::<_MM_HINT_T0>(self.nodes.as_ptr().add(c).cast::<i8>());
+                        }
+                    }
+                }
                 prims = (node.primitive_base_idx, hm & 0x00ff_ffff);
             } else {
                 current = (0, 0);
