@@ -380,6 +380,10 @@ impl<'a> RayTransport<'a> {
         let mut hits = [None; TRACE_RUN];
         let mut elements = [NONE; TRACE_RUN];
         let ignore = [o.surface; TRACE_RUN];
+        let (vis, locator) = match &self.target {
+            Target::Surfaces { vis, locator } => (*vis, Some(locator)),
+            Target::Elements { vis } => (vis, None),
+        };
         let mut r0 = 0;
         while r0 < count {
             let m = (count - r0).min(TRACE_RUN as u32) as usize;
@@ -394,10 +398,6 @@ impl<'a> RayTransport<'a> {
                 };
                 *dir = d;
             }
-            let (vis, locator) = match &self.target {
-                Target::Surfaces { vis, locator } => (*vis, Some(locator)),
-                Target::Elements { vis } => (vis, None),
-            };
             vis.closest_hit_chunk(&rays[..m], &ignore[..m], &mut hits[..m]);
             for (((e, h), ray), &d) in elements[..m]
                 .iter_mut()

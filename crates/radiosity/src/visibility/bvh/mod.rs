@@ -59,6 +59,27 @@ use node::{node_dists, node_hitmask};
 #[cfg(target_arch = "x86_64")]
 use node::{node_dists_avx2, node_hitmask_avx2, NodeRay};
 
+/// `by_axis!(kz, K => expr)`: `expr` with the const `K` set to the ray's projection axis `kz`
+/// (0, 1 or 2), so the traversals are compiled once per axis.
+macro_rules! by_axis {
+    ($kz:expr, $k:ident => $e:expr) => {
+        match $kz {
+            0 => {
+                const $k: usize = 0;
+                $e
+            }
+            1 => {
+                const $k: usize = 1;
+                $e
+            }
+            _ => {
+                const $k: usize = 2;
+                $e
+            }
+        }
+    };
+}
+
 /// `1 + 2 gamma(3)` rounded up (Ize, "Robust BVH Ray Traversal", JCGT 2013).
 const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
 
@@ -234,40 +255,20 @@ impl Bvh {
     /// `SIMD`: use the AVX2 node test; only true inside the `avx2,fma` wrappers below.
     #[inline(always)]
     fn occluded_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
-        if let Some(f) = &self.flat {
-            return match r.kz {
-                0 => self.flat_any::<0, SIMD>(f, r, ignore),
-                1 => self.flat_any::<1, SIMD>(f, r, ignore),
-                _ => self.flat_any::<2, SIMD>(f, r, ignore),
-            };
-        }
-        if self.nodes.is_empty() {
-            return false;
-        }
-        match r.kz {
-            0 => self.traverse::<0, SIMD>(r, ignore),
-            1 => self.traverse::<1, SIMD>(r, ignore),
-            _ => self.traverse::<2, SIMD>(r, ignore),
+        match &self.flat {
+            Some(f) => by_axis!(r.kz, K => self.flat_any::<K, SIMD>(f, r, ignore)),
+            None if self.nodes.is_empty() => false,
+            None => by_axis!(r.kz, K => self.traverse::<K, SIMD>(r, ignore)),
         }
     }
 
     /// `SIMD`: use the AVX2 node test; only true inside the `avx2,fma` wrappers below.
     #[inline(always)]
     fn closest_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
-        if let Some(f) = &self.flat {
-            return match r.kz {
-                0 => self.flat_closest::<0, SIMD>(f, r, ignore),
-                1 => self.flat_closest::<1, SIMD>(f, r, ignore),
-                _ => self.flat_closest::<2, SIMD>(f, r, ignore),
-            };
-        }
-        if self.nodes.is_empty() {
-            return None;
-        }
-        match r.kz {
-            0 => self.traverse_closest::<0, SIMD>(r, ignore),
-            1 => self.traverse_closest::<1, SIMD>(r, ignore),
-            _ => self.traverse_closest::<2, SIMD>(r, ignore),
+        match &self.flat {
+            Some(f) => by_axis!(r.kz, K => self.flat_closest::<K, SIMD>(f, r, ignore)),
+            None if self.nodes.is_empty() => None,
+            None => by_axis!(r.kz, K => self.traverse_closest::<K, SIMD>(r, ignore)),
         }
     }
 
@@ -567,17 +568,13 @@ impl Bvh {
         &self,
         r: &PreparedRay,
         base: u32,
-        mut tris: u32,
+        tris: u32,
         ignore: [u32; 2],
         mut tmax: f32,
     ) -> Option<LeafHit> {
         let mut best = None;
-        while tris != 0 {
-            let c = tris.trailing_zeros() / 8;
-            let blk = (base / 8 + c) as usize;
-            let active =
-                (tris >> (8 * c)) & 0xff & !Self::ignored8::<SIMD>(&self.ids[blk * 8..], ignore);
-            tris &= !(0xffu32 << (8 * c));
+        for (blk, lanes) in node_blocks(base, tris) {
+            let active = lanes & !Self::ignored8::<SIMD>(&self.ids[blk * 8..], ignore);
             if let Some((j, u, v)) =
                 Self::closest_block::<KZ, SIMD>(r, &self.blocks[blk], active, &mut tmax)
             {
@@ -599,16 +596,13 @@ impl Bvh {
         &self,
         r: &PreparedRay,
         base: u32,
-        mut tris: u32,
+        tris: u32,
         ignore: [u32; 2],
         tmax: f32,
     ) -> bool {
-        while tris != 0 {
-            let c = tris.trailing_zeros() / 8;
-            let blk = (base / 8 + c) as usize;
-            let active =
-                (tris >> (8 * c)) & 0xff & !Self::ignored8::<SIMD>(&self.ids[blk * 8..], ignore);
-            tris &= !(0xffu32 << (8 * c));
+        // A loop, not `any`: a closure would not inherit the caller's target features.
+        for (blk, lanes) in node_blocks(base, tris) {
+            let active = lanes & !Self::ignored8::<SIMD>(&self.ids[blk * 8..], ignore);
             if Self::any_block::<KZ, SIMD>(r, &self.blocks[blk], active, tmax) {
                 return true;
             }
@@ -767,6 +761,21 @@ impl Bvh {
         }
         false
     }
+}
+
+/// The blocks of a node's triangles `base + k` for the bits `k` of `tris` (`base` a multiple of
+/// 8): `(block index, lanes)` for each block with a bit set.
+#[inline(always)]
+fn node_blocks(base: u32, mut tris: u32) -> impl Iterator<Item = (usize, u32)> {
+    std::iter::from_fn(move || {
+        if tris == 0 {
+            return None;
+        }
+        let c = tris.trailing_zeros() / 8;
+        let lanes = (tris >> (8 * c)) & 0xff;
+        tris &= !(0xffu32 << (8 * c));
+        Some(((base / 8 + c) as usize, lanes))
+    })
 }
 
 /// [`Bvh::ignored8`] in AVX2.
