@@ -1,30 +1,32 @@
-//! The BVH behind [`super::Visibility`]: an 8-wide compressed BVH (CWBVH, Ylitie, Karras &
-//! Laine 2017) built with obvhs (PLOC, Meister & Bittner 2018, plus parallel reinsertion,
-//! Meister & Bittner 2017), traversed by our own loop.
+//! The BVH behind [`super::Visibility`]: an 8-wide BVH built with obvhs (PLOC, Meister &
+//! Bittner 2018, plus parallel reinsertion, Meister & Bittner 2017, collapsed to 8 wide by the
+//! CWBVH cost model of Ylitie, Karras & Laine 2017), stored in our own node layout ([`Node`],
+//! exact f32 child boxes, see `node.rs`) and traversed by our own loop.
 //!
-//! - Build: triangle boxes padded by `4e-6 x` the scene's coordinate scale (so that f32 rounding
-//!   in the quantised node test can never cull a box the ray touches), PLOC with search radius
-//!   "medium", reinsertion ratio 0.25 (raised from 0.05: 5% fewer traversal instructions,
-//!   Cornell shadow rays +9%, about +25% build time), up to 3 triangles per leaf; parallel where
-//!   obvhs is. Each node's leaf triangles are then stored together in whole blocks of eight (see
+//! - Build: triangle boxes padded by `4e-6 x` the scene's coordinate scale, PLOC with search
+//!   radius "medium", reinsertion ratio 0.25 (raised from 0.05: 5% fewer traversal
+//!   instructions, Cornell shadow rays +9%, about +25% build time), up to 3 triangles per leaf;
+//!   parallel where obvhs is. Each CWBVH node is stored again with its children's exact boxes
+//!   (obvhs's `exact_node_aabbs` for internal children, the union of the padded triangle boxes
+//!   for leaves); each node's leaf triangles are stored together in whole blocks of eight (see
 //!   "Triangle test"), with their ids and build-input indices in lanes alongside.
-//! - Node test: all 8 children at once from the 8-bit quantised planes. With AVX2 + FMA
-//!   (detected at run time; the `avx2,fma` wrappers pass `SIMD = true`) it is written in
-//!   `std::arch` intrinsics (`slabs_avx2`: 8-lane plane decoding, slab test, hit mask by
-//!   `movemask`), the same arithmetic in the same order as the portable 8-lane loops
-//!   (`node_dists`, `node_hitmask`), which are the fallback and the reference in a unit test
-//!   (7.9% fewer closest-hit instructions than letting LLVM vectorise the loops, 3% fewer
-//!   any-hit; bench/RAYS.md "rays4"). The far distance is scaled by
-//!   `1 + 2 gamma(3)` (Ize 2013) so the box test is conservative. The slab distances use
-//!   `mul_add` (one rounding instead of two: still inside that bound); on an x86_64 CPU without
-//!   FMA (portable path) that is a library call, slow but correct.
+//! - Node test: all 8 children at once, Ize's robust slab test ("Robust BVH Ray Traversal",
+//!   JCGT 2013: `(plane - o) * inv`, the far distance scaled by `1 + 2 gamma(3)`, so it never
+//!   culls a box the ray touches). With AVX2 + FMA (detected at run time; the `avx2,fma`
+//!   wrappers pass `SIMD = true`) it is written in `std::arch` intrinsics (`node_test_avx2`),
+//!   the same operations in the same order as the portable 8-lane loop (`node_test`), the
+//!   fallback and the reference in a unit test; it also ORs the hit leaf children's triangle
+//!   bits across lanes, without a branch per lane. Against the quantised CWBVH node it
+//!   replaced (icosphere 82k triangles, 1M random rays, one thread, callgrind and best of 3
+//!   alternating runs): any hit 797 -> 465 instructions a ray, 6.7 -> 8.9 Mrays/s; closest hit
+//!   722 -> 638, 5.7 -> 5.9-6.5.
 //! - Closest hit (`traverse_closest`): near-to-far. The node test also returns the 8 entry
-//!   distances; hit leaf triangles are tested at once (a leaf whose entry lies beyond the hit
-//!   found before the node is skipped), then the hit internal children still in range are sorted on
-//!   (distance, node) keys packed in a u64; the nearest is visited next and the others pushed
+//!   distances; the hit leaf triangles are tested at once, then the hit internal children
+//!   (those entered beyond a hit just found dropped) are visited: one child directly, several
+//!   sorted on (distance, node) keys packed in a u64, the nearest next and the others pushed
 //!   far first, each culled on pop when a later hit lies in front of it. No id loads when
-//!   nothing is ignored (in the any-hit loop too). Any hit keeps the CWBVH octant order over
-//!   (base, bits) groups.
+//!   nothing is ignored (in the any-hit loop too). Any hit (`traverse`): leaves first, then
+//!   the internal children in slot order.
 //! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis. Each
 //!   node's leaf triangles are stored in whole blocks of eight (structure of arrays, 1.25x the
 //!   lanes of triangles on an icosphere), and a node's hit leaves are tested eight at a time in
@@ -33,10 +35,8 @@
 //!   (answers identical on those rays). Closest-hit ties (the same `t` to the bit, as on a
 //!   shared edge) go to the lowest leaf-order triangle of a node's blocks, and in [`Flat`]
 //!   scenes to the lowest of all: either triangle is a right answer.
-//! - Prefetch: the hit internal children of a node are prefetched when found (closest hit) or
-//!   all internal children when any is hit (any hit). Icosphere (82k triangles), 1M random
-//!   rays, one thread, 3 alternating runs: closest 5.74-5.83 -> 5.99-6.08 Mrays/s, any hit
-//!   6.84-6.89 -> 6.98-7.04.
+//! - Prefetch: the four cache lines of every child pushed on the stack are asked for when it
+//!   is pushed (the child visited next is loaded at once anyway).
 //! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
 //!   trees spill to a `Vec` that only allocates when used).
 //! - Triangles with a non-finite f32 coordinate are left out of the tree (never hit, never
@@ -45,19 +45,19 @@
 #[cfg(target_arch = "x86_64")]
 use super::tri::intersect8_avx2;
 use super::tri::{intersect_k, pack, PreparedRay, TriBlock};
-use glam::{DVec3, DVec4};
+use glam::{DVec3, DVec4, Vec3};
 use obvhs::{
     aabb::Aabb,
     bvh2::reinsertion::ReinsertionOptimizer,
-    cwbvh::{bvh2_to_cwbvh::bvh2_to_cwbvh, node::CwBvhNode},
+    cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh,
     ploc::{PlocBuilder, PlocSearchDistance, SortPrecision},
 };
 use rayon::prelude::*;
 
 mod node;
-use node::{node_dists, node_hitmask};
+use node::{node_test, Node, NodeHits};
 #[cfg(target_arch = "x86_64")]
-use node::{node_dists_avx2, node_hitmask_avx2, NodeRay};
+use node::{node_test_avx2, NodeRay};
 
 /// `by_axis!(kz, K => expr)`: `expr` with the const `K` set to the ray's projection axis `kz`
 /// (0, 1 or 2), so the traversals are compiled once per axis.
@@ -86,7 +86,7 @@ const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
 /// Compressed wide BVH with leaf-ordered triangles.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh {
-    nodes: Vec<CwBvhNode>,
+    nodes: Vec<Node>,
     /// Triangles in leaf order, eight to a block; each node's leaf triangles start a block
     /// (its `primitive_base_idx` is a multiple of 8), unused lanes are [`TriBlock::EMPTY`].
     blocks: Vec<TriBlock>,
@@ -172,24 +172,42 @@ impl Bvh {
             3,
         );
         ReinsertionOptimizer::default().run(&mut bvh2, 0.25, None);
-        let cw = bvh2_to_cwbvh(&bvh2, 3, true, false);
-        let mut nodes = cw.nodes;
-        // Each node's leaf triangles (offsets below 24) moved to whole blocks of their own.
+        let cw = bvh2_to_cwbvh(&bvh2, 3, true, true);
+        let exact = cw
+            .exact_node_aabbs
+            .as_ref()
+            .expect("asked for the exact node boxes");
+        // Each CWBVH node again with exact f32 child boxes (see `node.rs`), its leaf triangles
+        // (offsets below 24) moved to whole blocks of their own.
+        let mut nodes = vec![Node::EMPTY; cw.nodes.len()];
         let (mut blocks, mut leaf_ids, mut orig) = (Vec::new(), Vec::new(), Vec::new());
-        for node in &mut nodes {
-            let span = (0..8)
-                .filter(|&ch| node.is_leaf(ch) && !node.is_child_empty(ch))
-                .map(|ch| {
-                    let meta = node.child_meta[ch] as u32;
-                    (meta & 31) + (meta >> 5).count_ones()
-                })
-                .max()
-                .unwrap_or(0);
+        for (cn, node) in cw.nodes.iter().zip(&mut nodes) {
+            let old = cn.primitive_base_idx;
+            let mut span = 0;
+            for ch in 0..8 {
+                if cn.is_child_empty(ch) {
+                    continue;
+                }
+                if !cn.is_leaf(ch) {
+                    let idx = cn.child_node_index(ch);
+                    let b = &exact[idx as usize];
+                    node.set(ch, b.min.to_array(), b.max.to_array(), idx);
+                    node.imask |= 1 << ch;
+                    continue;
+                }
+                let meta = cn.child_meta[ch] as u32;
+                let (off, count) = (meta & 31, (meta >> 5).count_ones());
+                let mut b = Aabb::INVALID;
+                for k in off..off + count {
+                    b = b.union(&aabbs[cw.primitive_indices[(old + k) as usize] as usize]);
+                }
+                node.set(ch, b.min.to_array(), b.max.to_array(), (meta >> 5) << off);
+                span = span.max(off + count);
+            }
             if span == 0 {
                 continue;
             }
-            let old = node.primitive_base_idx;
-            node.primitive_base_idx = (blocks.len() * 8) as u32;
+            node.base = (blocks.len() * 8) as u32;
             for k in 0..span.div_ceil(8) * 8 {
                 if k % 8 == 0 {
                     blocks.push(TriBlock::EMPTY);
@@ -272,6 +290,24 @@ impl Bvh {
         }
     }
 
+    /// The node test, in AVX2 when `SIMD`.
+    #[inline(always)]
+    fn test_node<const SIMD: bool>(
+        node: &Node,
+        r: &PreparedRay,
+        #[cfg(target_arch = "x86_64")] nr: &NodeRay,
+        tmax: f32,
+    ) -> NodeHits {
+        #[cfg(target_arch = "x86_64")]
+        if SIMD {
+            // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run only when
+            // AVX2 and FMA were detected at run time.
+            #[allow(unsafe_code)]
+            return unsafe { node_test_avx2(node, nr, tmax) };
+        }
+        node_test(node, r, tmax)
+    }
+
     /// Closest hit along `r`, skipping triangles with id `ignore`: near-to-far order. At each
     /// node the hit leaf triangles are tested at once (shrinking `tmax`), then the hit internal
     /// children still in range are sorted on their entry distance; the nearest is visited next,
@@ -292,80 +328,57 @@ impl Bvh {
         let mut cur = 0u32;
         'nodes: loop {
             let node = &self.nodes[cur as usize];
-            #[cfg(target_arch = "x86_64")]
-            let (lanes, tn) = if SIMD {
-                // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run only
-                // when AVX2 and FMA were detected at run time.
-                #[allow(unsafe_code)]
-                unsafe {
-                    node_dists_avx2(node, &nr, tmax)
-                }
-            } else {
-                node_dists(node, r, tmax)
-            };
-            #[cfg(not(target_arch = "x86_64"))]
-            let (lanes, tn) = node_dists(node, r, tmax);
-            let imask = node.imask as u32;
-            let mut leaves = lanes & !imask;
-            // The hit leaves' triangles as bits over the node's triangle offsets.
-            let mut tris = 0u32;
-            while leaves != 0 {
-                let i = leaves.trailing_zeros() as usize;
-                leaves &= leaves - 1;
-                if tn[i] <= tmax * ROBUST {
-                    let meta = node.child_meta[i] as u32;
-                    tris |= (meta >> 5) << (meta & 31);
-                }
-            }
-            if tris != 0 {
-                let best = self.closest_in::<KZ, SIMD>(
-                    r,
-                    node.primitive_base_idx,
-                    tris,
-                    [ignore, super::NO_ID],
-                    tmax,
-                );
-                if let Some(h) = best {
-                    (best_p, tmax, best_u, best_v) = (h.prim, h.t, h.u, h.v);
-                }
-            }
-            // Internal children still in range, as (entry distance bits << 32 | node index):
-            // distances are >= +0 and not NaN, so the u64 order is the distance order.
-            let cut = tmax * ROBUST;
-            let mut inner = lanes & imask;
-            let mut keys = [0u64; 8];
-            let mut k = 0usize;
-            while inner != 0 {
-                let i = inner.trailing_zeros();
-                inner &= inner - 1;
-                let d = tn[i as usize];
-                if d <= cut {
-                    let idx = node.child_base_idx + (imask & ((1u32 << i) - 1)).count_ones();
-                    #[cfg(target_arch = "x86_64")]
-                    // SAFETY: a prefetch hint reads nothing; `idx` indexes `nodes`.
-                    #[allow(unsafe_code)]
-                    unsafe {
-                        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-                        _mm_prefetch::<_MM_HINT_T0>(
-                            self.nodes.as_ptr().add(idx as usize).cast::<i8>(),
-                        );
+            let h = Self::test_node::<SIMD>(
+                node,
+                r,
+                #[cfg(target_arch = "x86_64")]
+                &nr,
+                tmax,
+            );
+            let mut inner = h.hits & node.imask;
+            if h.tris != 0 {
+                let best =
+                    self.closest_in::<KZ, SIMD>(r, node.base, h.tris, [ignore, super::NO_ID], tmax);
+                if let Some(b) = best {
+                    (best_p, tmax, best_u, best_v) = (b.prim, b.t, b.u, b.v);
+                    // Children entered beyond the new hit are dropped (the node test used the
+                    // old `tmax`).
+                    let cut = tmax * ROBUST;
+                    let mut m = inner;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if h.tn[i] > cut {
+                            inner &= !(1 << i);
+                        }
                     }
-                    keys[k] = ((d.to_bits() as u64) << 32) | idx as u64;
-                    k += 1;
                 }
             }
-            if k > 0 {
-                // Insertion sort, descending (at most 8 keys, usually 1-3).
-                for a in 1..k {
-                    let x = keys[a];
-                    let mut b = a;
+            if inner != 0 && inner & (inner - 1) == 0 {
+                // One child: no sorting.
+                cur = node.child[inner.trailing_zeros() as usize];
+                continue;
+            }
+            if inner != 0 {
+                // As (entry distance bits << 32 | node index), sorted descending (insertion
+                // sort of 2-8 keys): distances are >= +0 and not NaN, so the u64 order is the
+                // distance order.
+                let mut keys = [0u64; 8];
+                let mut k = 0usize;
+                while inner != 0 {
+                    let i = inner.trailing_zeros() as usize;
+                    inner &= inner - 1;
+                    let x = ((h.tn[i].to_bits() as u64) << 32) | node.child[i] as u64;
+                    let mut b = k;
                     while b > 0 && keys[b - 1] < x {
                         keys[b] = keys[b - 1];
                         b -= 1;
                     }
                     keys[b] = x;
+                    k += 1;
                 }
                 for &key in &keys[..k - 1] {
+                    self.prefetch(key as u32);
                     stack.push(key);
                 }
                 cur = keys[k - 1] as u32;
@@ -387,7 +400,27 @@ impl Bvh {
         })
     }
 
-    /// Whether anything is hit along `r`, skipping triangles whose id is in `ignore`.
+    /// Asks for the four cache lines of node `idx` (a hint: reads nothing).
+    #[inline(always)]
+    fn prefetch(&self, idx: u32) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let p = self.nodes.as_ptr().wrapping_add(idx as usize).cast::<i8>();
+            for line in 0..4 {
+                // SAFETY: a prefetch hint reads nothing and cannot fault.
+                #[allow(unsafe_code)]
+                unsafe {
+                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                    _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line));
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = idx;
+    }
+
+    /// Whether anything is hit along `r`, skipping triangles whose id is in `ignore`: at each
+    /// node the hit leaf triangles first, then the hit internal children in slot order.
     #[inline(always)]
     fn traverse<const KZ: usize, const SIMD: bool>(
         &self,
@@ -396,72 +429,39 @@ impl Bvh {
     ) -> bool {
         #[cfg(target_arch = "x86_64")]
         let nr = NodeRay::new(r);
-        let oct_inv4 = (if r.inv[0] < 0.0 { 0 } else { 0x0404_0404 })
-            | (if r.inv[1] < 0.0 { 0 } else { 0x0202_0202 })
-            | (if r.inv[2] < 0.0 { 0 } else { 0x0101_0101 });
-        let mut stack = Stack::new();
-        // A group is (base index, bits): high byte = hit internal children, low 24 bits =
-        // imask (node groups) or hit triangles (triangle groups).
-        let mut current: (u32, u32) = (0, 0x8000_0000);
-        let mut prims: (u32, u32) = (0, 0);
+        let mut stack: Stack<u32> = Stack::new();
         let tmax = r.tmax;
+        let mut cur = 0u32;
         loop {
-            if prims.1 != 0 {
-                if self.any_in::<KZ, SIMD>(r, prims.0, prims.1, ignore, tmax) {
-                    return true;
-                }
-                prims.1 = 0;
-            }
-            if current.1 & 0xff00_0000 != 0 {
-                let hits = current.1;
-                let child_offset = 31 - hits.leading_zeros();
-                current.1 &= !(1u32 << child_offset);
-                if current.1 & 0xff00_0000 != 0 {
-                    stack.push(current);
-                }
-                let slot = (child_offset - 24) ^ (oct_inv4 & 0xff);
-                let rel = (hits & !(0xffff_ffffu32 << slot)).count_ones();
-                let node = &self.nodes[(current.0 + rel) as usize];
+            let node = &self.nodes[cur as usize];
+            let h = Self::test_node::<SIMD>(
+                node,
+                r,
                 #[cfg(target_arch = "x86_64")]
-                let hm = if SIMD {
-                    // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run
-                    // only when AVX2 and FMA were detected at run time.
-                    #[allow(unsafe_code)]
-                    unsafe {
-                        node_hitmask_avx2(node, &nr, oct_inv4, tmax)
-                    }
-                } else {
-                    node_hitmask(node, r, oct_inv4, tmax)
-                };
-                #[cfg(not(target_arch = "x86_64"))]
-                let hm = node_hitmask(node, r, oct_inv4, tmax);
-                current = (node.child_base_idx, (hm & 0xff00_0000) | node.imask as u32);
-                #[cfg(target_arch = "x86_64")]
-                if hm & 0xff00_0000 != 0 {
-                    // The internal children are contiguous: ask for all of them (the hit ones
-                    // are usually visited before long; see the module notes).
-                    let first = node.child_base_idx as usize;
-                    for c in first..first + node.imask.count_ones() as usize {
-                        // SAFETY: a prefetch hint reads nothing; `c` indexes `nodes`.
-                        #[allow(unsafe_code)]
-                        unsafe {
-                            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-                            _mm_prefetch::<_MM_HINT_T0>(self.nodes.as_ptr().add(c).cast::<i8>());
-                        }
-                    }
-                }
-                prims = (node.primitive_base_idx, hm & 0x00ff_ffff);
-            } else {
-                current = (0, 0);
+                &nr,
+                tmax,
+            );
+            if h.tris != 0 && self.any_in::<KZ, SIMD>(r, node.base, h.tris, ignore, tmax) {
+                return true;
             }
-            if prims.1 == 0 && current.1 & 0xff00_0000 == 0 {
-                match stack.pop() {
-                    Some(g) => current = g,
-                    None => break,
+            let mut inner = h.hits & node.imask;
+            if inner != 0 {
+                let first = inner.trailing_zeros() as usize;
+                inner &= inner - 1;
+                while inner != 0 {
+                    let c = node.child[inner.trailing_zeros() as usize];
+                    inner &= inner - 1;
+                    self.prefetch(c);
+                    stack.push(c);
                 }
+                cur = node.child[first];
+                continue;
+            }
+            match stack.pop() {
+                Some(c) => cur = c,
+                None => return false,
             }
         }
-        false
     }
 
     /// The lanes of `ids` (8) whose id is in `ignore` (and not `NO_ID`). With nothing
@@ -719,40 +719,26 @@ impl Bvh {
         stack.push(0);
         while let Some(ni) = stack.pop() {
             let node = &self.nodes[ni as usize];
-            let e = DVec3::new(
-                f32::from_bits((node.e[0] as u32) << 23) as f64,
-                f32::from_bits((node.e[1] as u32) << 23) as f64,
-                f32::from_bits((node.e[2] as u32) << 23) as f64,
-            );
-            let p = node.p.as_dvec3();
             for ch in 0..8 {
-                if node.is_child_empty(ch) {
+                let (lo, hi) = node.bounds(ch);
+                let (lo, hi) = (Vec3::from(lo).as_dvec3(), Vec3::from(hi).as_dvec3());
+                // Empty slots (lo > hi) and boxes entirely outside one plane.
+                if lo.cmpgt(hi).any() || outside_box(lo, hi) {
                     continue;
                 }
-                let lo = p + e * DVec3::new(
-                    node.child_min_x[ch] as f64,
-                    node.child_min_y[ch] as f64,
-                    node.child_min_z[ch] as f64,
-                );
-                let hi = p + e * DVec3::new(
-                    node.child_max_x[ch] as f64,
-                    node.child_max_y[ch] as f64,
-                    node.child_max_z[ch] as f64,
-                );
-                if outside_box(lo, hi) {
+                if node.imask >> ch & 1 == 1 {
+                    stack.push(node.child[ch]);
                     continue;
                 }
-                if !node.is_leaf(ch) {
-                    stack.push(node.child_node_index(ch));
-                    continue;
-                }
-                let (start, count) = node.child_primitives(ch);
-                for prim in start..start + count {
-                    let id = self.ids[prim as usize];
+                let mut bits = node.child[ch];
+                while bits != 0 {
+                    let prim = (node.base + bits.trailing_zeros()) as usize;
+                    bits &= bits - 1;
+                    let id = self.ids[prim];
                     if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
                         continue;
                     }
-                    let k = self.orig[prim as usize];
+                    let k = self.orig[prim];
                     if !triangle_outside(&self.tris64[k as usize], planes) && visit(k) {
                         return true;
                     }

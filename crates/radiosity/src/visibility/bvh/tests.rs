@@ -157,11 +157,43 @@ fn leaf_blocks_hold_each_triangle_once() {
     for (k, &n) in seen.iter().enumerate() {
         assert_eq!(n, (k != 5) as u32, "triangle {k}");
     }
+    // Every leaf child's triangles lie in its node's blocks, inside the child's box.
+    let mut listed = vec![0u32; tris.len()];
     for node in &bvh.nodes {
-        if (0..8).any(|ch| node.is_leaf(ch) && !node.is_child_empty(ch)) {
-            assert_eq!(node.primitive_base_idx % 8, 0);
+        assert_eq!(node.base % 8, 0);
+        for ch in 0..8 {
+            let (lo, hi) = node.bounds(ch);
+            if node.imask >> ch & 1 == 1 {
+                for c in 0..8 {
+                    let (a, b) = bvh.nodes[node.child[ch] as usize].bounds(c);
+                    if a[0] <= b[0] {
+                        for k in 0..3 {
+                            assert!(lo[k] <= a[k] && b[k] <= hi[k], "child box outside its slot");
+                        }
+                    }
+                }
+                continue;
+            }
+            let mut bits = node.child[ch];
+            assert!(bits < 1 << 24);
+            while bits != 0 {
+                let p = (node.base + bits.trailing_zeros()) as usize;
+                bits &= bits - 1;
+                let o = bvh.orig[p];
+                assert_ne!(o, u32::MAX, "a leaf lists an unused lane");
+                listed[o as usize] += 1;
+                for v in bvh.blocks[p / 8].get(p % 8).chunks(3) {
+                    for k in 0..3 {
+                        assert!(
+                            lo[k] <= v[k] && v[k] <= hi[k],
+                            "triangle outside its leaf box"
+                        );
+                    }
+                }
+            }
         }
     }
+    assert_eq!(listed, seen, "each kept triangle in exactly one leaf");
     let lanes = bvh.orig.len() as f64 / (tris.len() - 1) as f64;
     eprintln!(
         "{} triangles in {} lanes ({lanes:.2}x)",
@@ -171,8 +203,9 @@ fn leaf_blocks_hold_each_triangle_once() {
     assert!(lanes < 2.5, "{lanes}");
 }
 
-/// The AVX2 node test gives the portable one's mask and entry distances bit for bit, on
-/// every node of an icosphere BVH against random rays (including axis-parallel ones).
+/// The AVX2 node test gives the portable one's hit mask, leaf triangles and entry distances bit
+/// for bit, on every node of an icosphere BVH against random rays (including axis-parallel
+/// ones), with and without a near `tmax`.
 #[cfg(target_arch = "x86_64")]
 #[test]
 fn avx2_node_test_matches_portable() {
@@ -190,28 +223,26 @@ fn avx2_node_test_matches_portable() {
             tmax: f32::INFINITY,
         });
     }
+    let mut hit_lanes = 0;
     for ray in &rays {
         let r = PreparedRay::new(ray.origin, ray.dir, ray.tmax);
         let nr = NodeRay::new(&r);
         for node in &bvh.nodes {
             for tmax in [r.tmax, 0.5] {
-                let (m0, t0) = node_dists(node, &r, tmax);
+                let a = node_test(node, &r, tmax);
                 // SAFETY: AVX2 and FMA were detected above.
                 #[allow(unsafe_code)]
-                let (m1, t1) = unsafe { node_dists_avx2(node, &nr, tmax) };
-                assert_eq!(m0, m1);
-                for oct in [0u32, 0x0101_0101, 0x0606_0606, 0x0707_0707] {
-                    #[allow(unsafe_code)]
-                    // SAFETY: AVX2 and FMA were detected above.
-                    let h1 = unsafe { node_hitmask_avx2(node, &nr, oct, tmax) };
-                    assert_eq!(node_hitmask(node, &r, oct, tmax), h1);
-                }
+                let b = unsafe { node_test_avx2(node, &nr, tmax) };
+                assert_eq!((a.hits, a.tris), (b.hits, b.tris));
                 for i in 0..8 {
-                    if m0 >> i & 1 == 1 {
-                        assert_eq!(t0[i].to_bits(), t1[i].to_bits());
+                    if a.hits >> i & 1 == 1 {
+                        assert_eq!(a.tn[i].to_bits(), b.tn[i].to_bits());
+                        hit_lanes += 1;
                     }
                 }
             }
         }
     }
+    eprintln!("{hit_lanes} hit lanes compared");
+    assert!(hit_lanes > 500, "{hit_lanes}");
 }
