@@ -83,12 +83,12 @@ macro_rules! by_axis {
 /// `1 + 2 gamma(3)` rounded up (Ize, "Robust BVH Ray Traversal", JCGT 2013).
 const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
 
-/// Compressed wide BVH with leaf-ordered triangles.
+/// 8-wide BVH ([`Node`]s, exact f32 child boxes) with leaf-ordered triangles.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh {
     nodes: Vec<Node>,
     /// Triangles in leaf order, eight to a block; each node's leaf triangles start a block
-    /// (its `primitive_base_idx` is a multiple of 8), unused lanes are [`TriBlock::EMPTY`].
+    /// (its [`Node::base`] is a multiple of 8), unused lanes are [`TriBlock::EMPTY`].
     blocks: Vec<TriBlock>,
     /// Ids in leaf order (`NO_ID` in unused lanes).
     ids: Vec<u32>,

@@ -20,7 +20,9 @@ use crate::visibility::tri::PreparedRay;
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Node {
     /// `planes[2 * axis]`: the children's minima on `axis`; `planes[2 * axis + 1]`: their
-    /// maxima. An empty slot holds `+inf` minima and `-inf` maxima, never hit.
+    /// maxima. An empty slot holds `+inf` minima and `-inf` maxima, never hit by a ray with a
+    /// finite direction (a NaN direction passes every slot; its child word 0 and clear `imask`
+    /// bit make that harmless, the tree is just walked whole).
     pub planes: [[f32; 8]; 6],
     /// An internal child's node index; a leaf child's triangles as bits over the node's
     /// triangle lanes `base..base + 24`; `0` for an empty slot.
@@ -132,6 +134,7 @@ impl NodeRay {
     pub(super) fn new(r: &PreparedRay) -> Self {
         const {
             assert!(std::mem::offset_of!(Node, planes) == 0);
+            assert!(std::mem::offset_of!(Node, child) == 192);
             assert!(std::mem::size_of::<Node>() == 256);
             assert!(std::mem::align_of::<Node>() == 64);
         }

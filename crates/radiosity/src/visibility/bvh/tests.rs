@@ -204,8 +204,10 @@ fn leaf_blocks_hold_each_triangle_once() {
 }
 
 /// The AVX2 node test gives the portable one's hit mask, leaf triangles and entry distances bit
-/// for bit, on every node of an icosphere BVH against random rays (including axis-parallel
-/// ones), with and without a near `tmax`.
+/// for bit on every lane (a swapped `max`/`min` operand shows only as a -0 where the origin lies
+/// on a plane, so rays start on child-box corners too, with zero and tiny direction
+/// components), empty slots are never hit and a hit lane's entry is >= +0; on every node of an
+/// icosphere BVH, for several `tmax`.
 #[cfg(target_arch = "x86_64")]
 #[test]
 fn avx2_node_test_matches_portable() {
@@ -223,20 +225,48 @@ fn avx2_node_test_matches_portable() {
             tmax: f32::INFINITY,
         });
     }
+    let dirs = [
+        glam::Vec3::new(-1.0, 0.0, 0.0),
+        glam::Vec3::new(-0.0, -1.0, 1e-30),
+        glam::Vec3::new(1.0, -1.0, -0.0),
+        glam::Vec3::new(-0.3, 0.5, -0.8),
+    ];
+    for (n, node) in bvh.nodes.iter().enumerate().take(100) {
+        for i in 0..8 {
+            let (lo, hi) = node.bounds(i);
+            if lo[0] > hi[0] {
+                continue;
+            }
+            let pick = |k: usize| if (n + i) >> k & 1 == 0 { lo[k] } else { hi[k] };
+            for &dir in &dirs {
+                rays.push(crate::visibility::Ray {
+                    origin: glam::Vec3::new(pick(0), pick(1), pick(2)),
+                    dir,
+                    tmax: f32::INFINITY,
+                });
+            }
+        }
+    }
     let mut hit_lanes = 0;
     for ray in &rays {
         let r = PreparedRay::new(ray.origin, ray.dir, ray.tmax);
         let nr = NodeRay::new(&r);
         for node in &bvh.nodes {
-            for tmax in [r.tmax, 0.5] {
+            let occupied = (0..8).fold(0u32, |m, i| {
+                let (lo, hi) = node.bounds(i);
+                m | ((lo[0] <= hi[0]) as u32) << i
+            });
+            for tmax in [r.tmax, f32::MAX, 0.5, 0.0] {
                 let a = node_test(node, &r, tmax);
                 // SAFETY: AVX2 and FMA were detected above.
                 #[allow(unsafe_code)]
                 let b = unsafe { node_test_avx2(node, &nr, tmax) };
                 assert_eq!((a.hits, a.tris), (b.hits, b.tris));
+                assert_eq!(a.hits & !occupied, 0, "an empty slot was hit");
                 for i in 0..8 {
+                    assert_eq!(a.tn[i].to_bits(), b.tn[i].to_bits(), "lane {i}");
                     if a.hits >> i & 1 == 1 {
-                        assert_eq!(a.tn[i].to_bits(), b.tn[i].to_bits());
+                        assert_eq!(a.tn[i].to_bits() >> 31, 0, "entry below +0");
                         hit_lanes += 1;
                     }
                 }
@@ -244,5 +274,5 @@ fn avx2_node_test_matches_portable() {
         }
     }
     eprintln!("{hit_lanes} hit lanes compared");
-    assert!(hit_lanes > 500, "{hit_lanes}");
+    assert!(hit_lanes > 5000, "{hit_lanes}");
 }
