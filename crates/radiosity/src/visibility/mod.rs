@@ -3,8 +3,9 @@
 //! Independent of the form-factor code so Monte Carlo methods and the renderer can cast rays
 //! directly.
 //!
-//! Method: an 8-wide compressed BVH (CWBVH; Ylitie, Karras & Laine, HPG 2017) built by obvhs
-//! (PLOC, Meister & Bittner 2018, with reinsertion), traversed by our own loop with an 8-lane
+//! Method: an 8-wide BVH built by obvhs (PLOC, Meister & Bittner 2018, with reinsertion,
+//! collapsed to 8 wide by the CWBVH cost model of Ylitie, Karras & Laine, HPG 2017), stored with
+//! exact f32 child boxes and traversed by our own loop with an 8-lane
 //! node test (AVX2 when the CPU has it, chosen at run time) and the watertight ray-triangle test
 //! of Woop, Benthin & Wald (JCGT 2013): a ray through an edge or vertex shared by two triangles
 //! always hits one of them. Details and build parameters are in `bvh/mod.rs`; the brute-force

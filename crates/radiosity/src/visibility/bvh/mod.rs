@@ -610,7 +610,11 @@ impl Bvh {
         false
     }
 
-    /// [`Bvh::closest_in`] over every triangle of a small scene ([`Flat`]), no tree.
+    /// [`Bvh::closest_in`] over every triangle of a small scene ([`Flat`]), no tree. Written out
+    /// beside `closest_in` (and `flat_any` beside `any_in`) on purpose: one shared walk over
+    /// `(block, lanes)` pairs gave identical answers but measured slower (500k rays, one thread,
+    /// paired medians of 6 alternating runs: icosphere any hit 0.89-0.95, Cornell and Monte
+    /// Carlo rays 0.97-0.99).
     #[inline(always)]
     fn flat_closest<const KZ: usize, const SIMD: bool>(
         &self,
