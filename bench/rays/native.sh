@@ -18,8 +18,9 @@ mkdir -p "$OUT"
 g++ -O3 -std=c++17 -I"$MI/include" bench/rays/embree_native.cpp -o "$OUT/embree_native" \
   -L"$MI" -lembree3 -Wl,-rpath,"$MI" -lpthread
 cargo build --release -q -p radiosity --example ray_dump
-# The machine is noisy: ours and Embree alternate REPS times (default 3) and the best of each
-# is compared, so both sides get their quietest window.
+# The machine is noisy: ours and Embree alternate REPS times (default 3). Printed: the best of
+# each (both sides' quietest window) and the median over reps of ours / Embree within one rep
+# (runs seconds apart, so drift between minutes cancels).
 REPS=${REPS:-3}
 LOG="$OUT/native.log"
 : > "$LOG"
@@ -30,16 +31,15 @@ for rep in $(seq "$REPS"); do
   "$OUT/embree_native" "$OUT" | tee -a "$LOG"
 done
 python3 - "$LOG" <<'PY'
-import re, sys
-best = {}
+import re, statistics, sys
+runs = {}
 case = None
 for line in open(sys.argv[1]):
     m = re.match(r"ours (\w+): .* (\d) threads, .*occluded ([\d.]+) Mrays/s, closest ([\d.]+)", line)
     if m:
         c, t, o, h = m.group(1), m.group(2), float(m.group(3)), float(m.group(4))
         for q, v in (("occluded", o), ("closest", h)):
-            k = (c, t, q, "ours")
-            best[k] = max(best.get(k, 0.0), v)
+            runs.setdefault((c, t, q, "ours"), []).append(v)
         continue
     m = re.match(r"embree native (\w+):", line)
     if m:
@@ -49,13 +49,13 @@ for line in open(sys.argv[1]):
     if m and case:
         t = m.group(1)
         for q, v in (("occluded", float(m.group(2))), ("closest", float(m.group(3)))):
-            k = (case, t, q, "embree")
-            best[k] = max(best.get(k, 0.0), v)
-print("best of each, Mrays/s: case threads query ours embree ours/embree")
+            runs.setdefault((case, t, q, "embree"), []).append(v)
+print("Mrays/s: case threads query | best of each: ours embree ratio | median of paired ratios")
 for c in ("ico", "cornell", "mc"):
     for t in ("1", "2"):
         for q in ("occluded", "closest"):
-            a, b = best.get((c, t, q, "ours")), best.get((c, t, q, "embree"))
+            a, b = runs.get((c, t, q, "ours")), runs.get((c, t, q, "embree"))
             if a and b:
-                print(f"{c:8s} {t} {q:9s} {a:6.2f} {b:6.2f} {a / b:5.2f}")
+                paired = statistics.median(x / y for x, y in zip(a, b))
+                print(f"{c:8s} {t} {q:9s} | {max(a):6.2f} {max(b):6.2f} {max(a) / max(b):5.2f} | {paired:5.2f}")
 PY

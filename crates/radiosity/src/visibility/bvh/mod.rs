@@ -9,7 +9,8 @@
 //!   parallel where obvhs is. Each CWBVH node is stored again with its children's exact boxes
 //!   (obvhs's `exact_node_aabbs` for internal children, the union of the padded triangle boxes
 //!   for leaves); each node's leaf triangles are stored together in whole blocks of eight (see
-//!   "Triangle test"), with their ids and build-input indices in lanes alongside.
+//!   "Triangle test"), with their ids and build-input indices in the lines after them
+//!   (`LeafBlock`). Building is `build.rs`; the convex-region query is `convex.rs`.
 //! - Node test: all 8 children at once, Ize's robust slab test ("Robust BVH Ray Traversal",
 //!   JCGT 2013: `(plane - o) * inv`, the far distance scaled by `1 + 2 gamma(3)`, so it never
 //!   culls a box the ray touches). With AVX2 + FMA (detected at run time; the `avx2,fma`
@@ -20,14 +21,27 @@
 //!   replaced (icosphere 82k triangles, 1M random rays, one thread, callgrind and best of 3
 //!   alternating runs): any hit 797 -> 465 instructions a ray, 6.7 -> 8.9 Mrays/s; closest hit
 //!   722 -> 638, 5.7 -> 5.9-6.5.
-//! - Closest hit (`traverse_closest`): near-to-far. The node test also returns the 8 entry
+//! - Closest hit (`closest_step`, one node per call): near-to-far. The node test also returns the 8 entry
 //!   distances; the hit leaf triangles are tested at once, then the hit internal children
 //!   (those entered beyond a hit just found dropped) are visited: one child directly, several
 //!   sorted on (distance, node) keys packed in a u64, the nearest next and the others pushed
 //!   far first, each culled on pop when a later hit lies in front of it. No id loads when
-//!   nothing is ignored (in the any-hit loop too). Any hit (`traverse`): leaves first, then
+//!   nothing is ignored (in the any-hit loop too). Any hit (`any_step`): leaves first, then
 //!   the internal children in slot order.
-//! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis. Each
+//! - Interleaving: the chunked queries (`closest_chunk`, `occluded_chunk`: the batch queries,
+//!   and what the Monte Carlo solvers and the renderer use for most of their rays) trace `LANES` (2) rays at once, one node of each in turn, each
+//!   lane taking the next ray of the chunk when its own is done (Kocberber et al.'s
+//!   "asynchronous memory access chaining", 2015). A scattered ray on a large scene waits on
+//!   memory at every node (the icosphere's 8.3k nodes and 13k blocks, 6.7 MB, are past L2):
+//!   the node visited next is asked for before the step returns, and the other lane's step
+//!   runs while it arrives. Every ray's walk is the one-ray walk, so answers are the same to
+//!   the bit (unit test). Closest hits of a run whose origins lie close together (`coherent`:
+//!   a sending element, a camera) are traced one at a time instead: the branch predictor
+//!   learns their common walk, which interleaving hides (Monte Carlo rays in the generated
+//!   interior: 3.6-3.7 against 4.5 Mrays/s). Any hit gains either way. What it bought is in
+//!   BENCHMARKS.md ("Interleaved rays").
+//! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis (one
+//!   dispatch per node's blocks; a traversal compiled per axis measured no faster). Each
 //!   node's leaf triangles are stored in whole blocks of eight (structure of arrays, 1.25x the
 //!   lanes of triangles on an icosphere), and a node's hit leaves are tested eight at a time in
 //!   AVX2 (`intersect8_avx2`, bit for bit the scalar test). On one thread, 1M rays: Cornell
@@ -36,31 +50,27 @@
 //!   shared edge) go to the lowest leaf-order triangle of a node's blocks, and in [`Flat`]
 //!   scenes to the lowest of all: either triangle is a right answer.
 //! - Prefetch: the four cache lines of every child pushed on the stack are asked for when it
-//!   is pushed (the child visited next is loaded at once anyway).
-//! - No allocation per ray: the traversal stack lives on the machine stack (32 entries, deeper
-//!   trees spill to a `Vec` that only allocates when used).
+//!   is pushed, and the node visited next with its first leaf block when it is chosen.
+//! - No allocation per ray: each lane's traversal stack lives on the machine stack (32
+//!   entries, deeper trees spill to a `Vec` that only allocates when used).
 //! - Triangles with a non-finite f32 coordinate are left out of the tree (never hit, never
 //!   reported).
 
 #[cfg(target_arch = "x86_64")]
 use super::tri::intersect8_avx2;
-use super::tri::{intersect_k, pack, PreparedRay, TriBlock};
-use glam::{DVec3, DVec4, Vec3};
-use obvhs::{
-    aabb::Aabb,
-    bvh2::reinsertion::ReinsertionOptimizer,
-    cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh,
-    ploc::{PlocBuilder, PlocSearchDistance, SortPrecision},
-};
-use rayon::prelude::*;
+use super::tri::{intersect_k, PreparedRay, TriBlock};
+use glam::DVec3;
 
+mod build;
+mod convex;
 mod node;
+pub(crate) use convex::triangle_outside;
 use node::{node_test, Node, NodeHits};
 #[cfg(target_arch = "x86_64")]
 use node::{node_test_avx2, NodeRay};
 
 /// `by_axis!(kz, K => expr)`: `expr` with the const `K` set to the ray's projection axis `kz`
-/// (0, 1 or 2), so the traversals are compiled once per axis.
+/// (0, 1 or 2), so the triangle tests are compiled once per axis.
 macro_rules! by_axis {
     ($kz:expr, $k:ident => $e:expr) => {
         match $kz {
@@ -87,13 +97,12 @@ const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh {
     nodes: Vec<Node>,
-    /// Triangles in leaf order, eight to a block; each node's leaf triangles start a block
-    /// (its [`Node::base`] is a multiple of 8), unused lanes are [`TriBlock::EMPTY`].
-    blocks: Vec<TriBlock>,
-    /// Ids in leaf order (`NO_ID` in unused lanes).
-    ids: Vec<u32>,
-    /// Leaf order -> build-input index (`u32::MAX` in unused lanes).
-    orig: Vec<u32>,
+    /// Triangles in leaf order, eight to a block with their ids and build-input indices;
+    /// each node's leaf triangles start a block (its [`Node::base`] is a multiple of 8).
+    blocks: Vec<LeafBlock>,
+    /// Per node, its first triangle block (`u32::MAX` when it has no leaf children), so the
+    /// block can be asked for together with the node.
+    first_block: Vec<u32>,
     /// The input triangles (build-input order), for the exact convex-region test.
     tris64: Vec<[DVec3; 3]>,
     /// Whether the AVX2 + FMA code path is used.
@@ -101,6 +110,21 @@ pub(crate) struct Bvh {
     /// All triangles in dense blocks when there are at most [`FLAT_MAX`]: rays test them all
     /// and skip the tree.
     flat: Option<Flat>,
+    /// The largest side of the scene's bounding box.
+    extent: f32,
+}
+
+/// Eight leaf-order triangles and, in the lines after them, their ids (`NO_ID` in unused
+/// lanes, whose triangles are [`TriBlock::EMPTY`]) and build-input indices (`u32::MAX` in
+/// unused lanes): the ids a ray ignores and the hit's id and index are read from the lines
+/// the triangle test has just loaded, not from arrays of their own (one cache miss a hit
+/// less: 7% of the icosphere closest-hit profile was that load).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct LeafBlock {
+    tri: TriBlock,
+    ids: [u32; 8],
+    orig: [u32; 8],
 }
 
 /// Scenes of at most this many triangles are traced without the tree ([`Flat`]). Measured on
@@ -132,140 +156,16 @@ pub(crate) struct LeafHit {
 }
 
 impl Bvh {
-    /// Builds over `triangles` with `ids` (same length; a missing id reads as `u32::MAX`).
-    pub fn build(triangles: &[[DVec3; 3]], ids: &[u32]) -> Bvh {
-        let simd = detect_simd();
-        let tris64 = triangles.to_vec();
-        let packed: Vec<[f32; 9]> = triangles.par_iter().map(pack).collect();
-        let keep: Vec<u32> = (0..packed.len() as u32)
-            .filter(|&k| packed[k as usize].iter().all(|c| c.is_finite()))
-            .collect();
-        if keep.is_empty() {
-            return Bvh {
-                tris64,
-                simd,
-                ..Default::default()
-            };
-        }
-        let mut scale = 0.0f32;
-        for &k in &keep {
-            for c in packed[k as usize] {
-                scale = scale.max(c.abs());
-            }
-        }
-        let pad = scale * 4e-6 + f32::MIN_POSITIVE;
-        let aabbs: Vec<Aabb> = keep
-            .par_iter()
-            .map(|&k| {
-                let t = &packed[k as usize];
-                let a = glam::Vec3A::new(t[0], t[1], t[2]);
-                let b = glam::Vec3A::new(t[3], t[4], t[5]);
-                let c = glam::Vec3A::new(t[6], t[7], t[8]);
-                Aabb::new(a.min(b).min(c) - pad, a.max(b).max(c) + pad)
-            })
-            .collect();
-        let mut bvh2 = PlocBuilder::with_capacity(aabbs.len()).build(
-            PlocSearchDistance::Medium,
-            &aabbs,
-            (0..aabbs.len() as u32).collect(),
-            SortPrecision::U64,
-            3,
-        );
-        ReinsertionOptimizer::default().run(&mut bvh2, 0.25, None);
-        let cw = bvh2_to_cwbvh(&bvh2, 3, true, true);
-        let exact = cw
-            .exact_node_aabbs
-            .as_ref()
-            .expect("asked for the exact node boxes");
-        // Each CWBVH node again with exact f32 child boxes (see `node.rs`), its leaf triangles
-        // (offsets below 24) moved to whole blocks of their own.
-        let mut nodes = vec![Node::EMPTY; cw.nodes.len()];
-        let (mut blocks, mut leaf_ids, mut orig) = (Vec::new(), Vec::new(), Vec::new());
-        for (cn, node) in cw.nodes.iter().zip(&mut nodes) {
-            let old = cn.primitive_base_idx;
-            let mut span = 0;
-            for ch in 0..8 {
-                if cn.is_child_empty(ch) {
-                    continue;
-                }
-                if !cn.is_leaf(ch) {
-                    let idx = cn.child_node_index(ch);
-                    let b = &exact[idx as usize];
-                    node.set(ch, b.min.to_array(), b.max.to_array(), idx);
-                    node.imask |= 1 << ch;
-                    continue;
-                }
-                let meta = cn.child_meta[ch] as u32;
-                let (off, count) = (meta & 31, (meta >> 5).count_ones());
-                let mut b = Aabb::INVALID;
-                for k in off..off + count {
-                    b = b.union(&aabbs[cw.primitive_indices[(old + k) as usize] as usize]);
-                }
-                node.set(ch, b.min.to_array(), b.max.to_array(), (meta >> 5) << off);
-                span = span.max(off + count);
-            }
-            if span == 0 {
-                continue;
-            }
-            node.base = (blocks.len() * 8) as u32;
-            for k in 0..span.div_ceil(8) * 8 {
-                if k % 8 == 0 {
-                    blocks.push(TriBlock::EMPTY);
-                }
-                let (id, o) = match cw.primitive_indices.get((old + k) as usize) {
-                    Some(&p) if k < span => {
-                        let o = keep[p as usize];
-                        let last = blocks.len() - 1;
-                        blocks[last].set(k as usize % 8, &packed[o as usize]);
-                        (ids.get(o as usize).copied().unwrap_or(u32::MAX), o)
-                    }
-                    _ => (super::NO_ID, u32::MAX),
-                };
-                leaf_ids.push(id);
-                orig.push(o);
-            }
-        }
-        let used: Vec<u32> = (0..orig.len() as u32)
-            .filter(|&p| orig[p as usize] != u32::MAX)
-            .collect();
-        let flat = (used.len() <= FLAT_MAX).then(|| {
-            let mut f = Flat::default();
-            for (k, &p) in used.iter().enumerate() {
-                if k % 8 == 0 {
-                    f.blocks.push(TriBlock::EMPTY);
-                    f.active.push(0);
-                }
-                let (b, j) = (k / 8, k % 8);
-                f.blocks[b].set(j, &blocks[p as usize / 8].get(p as usize % 8));
-                f.active[b] |= 1 << j;
-                f.prim.push(p);
-                f.ids.push(leaf_ids[p as usize]);
-            }
-            f.prim.resize(f.blocks.len() * 8, u32::MAX);
-            f.ids.resize(f.blocks.len() * 8, super::NO_ID);
-            f
-        });
-        Bvh {
-            nodes,
-            blocks,
-            ids: leaf_ids,
-            orig,
-            tris64,
-            simd,
-            flat,
-        }
-    }
-
     /// Build-input index of leaf-order primitive `p`.
     #[inline]
     pub fn orig(&self, p: u32) -> u32 {
-        self.orig[p as usize]
+        self.blocks[p as usize / 8].orig[p as usize % 8]
     }
 
     /// Id of leaf-order primitive `p`.
     #[inline]
     pub fn id(&self, p: u32) -> u32 {
-        self.ids[p as usize]
+        self.blocks[p as usize / 8].ids[p as usize % 8]
     }
 
     // ---- ray queries -------------------------------------------------------------------------
@@ -276,7 +176,7 @@ impl Bvh {
         match &self.flat {
             Some(f) => by_axis!(r.kz, K => self.flat_any::<K, SIMD>(f, r, ignore)),
             None if self.nodes.is_empty() => false,
-            None => by_axis!(r.kz, K => self.traverse::<K, SIMD>(r, ignore)),
+            None => self.traverse::<SIMD>(r, ignore),
         }
     }
 
@@ -286,7 +186,7 @@ impl Bvh {
         match &self.flat {
             Some(f) => by_axis!(r.kz, K => self.flat_closest::<K, SIMD>(f, r, ignore)),
             None if self.nodes.is_empty() => None,
-            None => by_axis!(r.kz, K => self.traverse_closest::<K, SIMD>(r, ignore)),
+            None => self.traverse_closest::<SIMD>(r, ignore),
         }
     }
 
@@ -308,96 +208,118 @@ impl Bvh {
         node_test(node, r, tmax)
     }
 
-    /// Closest hit along `r`, skipping triangles with id `ignore`: near-to-far order. At each
-    /// node the hit leaf triangles are tested at once (shrinking `tmax`), then the hit internal
-    /// children still in range are sorted on their entry distance; the nearest is visited next,
-    /// the others are pushed far first with their entry distance and culled on pop when a hit
-    /// found since lies in front of them.
+    /// Closest hit along `r`, skipping triangles with id `ignore`: [`Bvh::closest_step`] until
+    /// the ray is done.
     #[inline(always)]
-    fn traverse_closest<const KZ: usize, const SIMD: bool>(
-        &self,
-        r: &PreparedRay,
-        ignore: u32,
-    ) -> Option<LeafHit> {
-        #[cfg(target_arch = "x86_64")]
-        let nr = NodeRay::new(r);
-        let mut stack: Stack<u64> = Stack::new();
-        let mut best_p = u32::MAX;
-        let (mut best_u, mut best_v) = (0.0f32, 0.0f32);
-        let mut tmax = r.tmax;
-        let mut cur = 0u32;
-        'nodes: loop {
-            let node = &self.nodes[cur as usize];
-            let h = Self::test_node::<SIMD>(
-                node,
-                r,
-                #[cfg(target_arch = "x86_64")]
-                &nr,
-                tmax,
-            );
-            let mut inner = h.hits & node.imask;
-            if h.tris != 0 {
-                let best =
-                    self.closest_in::<KZ, SIMD>(r, node.base, h.tris, [ignore, super::NO_ID], tmax);
-                if let Some(b) = best {
-                    (best_p, tmax, best_u, best_v) = (b.prim, b.t, b.u, b.v);
-                    // Children entered beyond the new hit are dropped (the node test used the
-                    // old `tmax`).
-                    let cut = tmax * ROBUST;
-                    let mut m = inner;
-                    while m != 0 {
-                        let i = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        if h.tn[i] > cut {
-                            inner &= !(1 << i);
-                        }
+    fn traverse_closest<const SIMD: bool>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
+        let mut s = ClosestState::new(r, ignore);
+        while !self.closest_step::<SIMD>(&mut s) {}
+        s.hit()
+    }
+
+    /// One node of the closest-hit traversal of `s` (near-to-far); returns whether the ray is
+    /// done. At the node the hit leaf triangles are tested at once (shrinking `tmax`), then the
+    /// hit internal children still in range are sorted on their entry distance; the nearest is
+    /// visited next, the others are pushed far first with their entry distance and culled on
+    /// pop when a hit found since lies in front of them. The node visited next is asked for
+    /// (its cache lines and its first triangle block) before returning, so that a caller
+    /// interleaving several rays finds it loaded.
+    #[inline(always)]
+    fn closest_step<const SIMD: bool>(&self, s: &mut ClosestState) -> bool {
+        let node = &self.nodes[s.cur as usize];
+        let h = Self::test_node::<SIMD>(
+            node,
+            &s.r,
+            #[cfg(target_arch = "x86_64")]
+            &s.nr,
+            s.tmax,
+        );
+        let mut inner = h.hits & node.imask;
+        if h.tris != 0 {
+            let ignore = [s.ignore, super::NO_ID];
+            let best = by_axis!(s.r.kz, K => self.closest_in::<K, SIMD>(&s.r, node.base, h.tris, ignore, s.tmax));
+            if let Some(b) = best {
+                (s.best_p, s.tmax, s.best_u, s.best_v) = (b.prim, b.t, b.u, b.v);
+                // Children entered beyond the new hit are dropped (the node test used the
+                // old `tmax`).
+                let cut = s.tmax * ROBUST;
+                let mut m = inner;
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if h.tn[i] > cut {
+                        inner &= !(1 << i);
                     }
                 }
             }
-            if inner != 0 && inner & (inner - 1) == 0 {
-                // One child: no sorting.
-                cur = node.child[inner.trailing_zeros() as usize];
-                continue;
-            }
-            if inner != 0 {
-                // As (entry distance bits << 32 | node index), sorted descending (insertion
-                // sort of 2-8 keys): distances are >= +0 and not NaN, so the u64 order is the
-                // distance order.
-                let mut keys = [0u64; 8];
-                let mut k = 0usize;
-                while inner != 0 {
-                    let i = inner.trailing_zeros() as usize;
-                    inner &= inner - 1;
-                    let x = ((h.tn[i].to_bits() as u64) << 32) | node.child[i] as u64;
-                    let mut b = k;
-                    while b > 0 && keys[b - 1] < x {
-                        keys[b] = keys[b - 1];
-                        b -= 1;
-                    }
-                    keys[b] = x;
-                    k += 1;
-                }
-                for &key in &keys[..k - 1] {
-                    self.prefetch(key as u32);
-                    stack.push(key);
-                }
-                cur = keys[k - 1] as u32;
-                continue;
-            }
-            while let Some(key) = stack.pop() {
-                if f32::from_bits((key >> 32) as u32) <= tmax * ROBUST {
-                    cur = key as u32;
-                    continue 'nodes;
-                }
-            }
-            break;
         }
-        (best_p != u32::MAX).then_some(LeafHit {
-            prim: best_p,
-            t: tmax,
-            u: best_u,
-            v: best_v,
-        })
+        if inner != 0 && inner & (inner - 1) == 0 {
+            // One child: no sorting.
+            s.cur = node.child[inner.trailing_zeros() as usize];
+            self.prefetch(s.cur);
+            self.prefetch_block(s.cur);
+            return false;
+        }
+        if inner != 0 {
+            // As (entry distance bits << 32 | node index), sorted descending (insertion
+            // sort of 2-8 keys): distances are >= +0 and not NaN, so the u64 order is the
+            // distance order.
+            let mut keys = [0u64; 8];
+            let mut k = 0usize;
+            while inner != 0 {
+                let i = inner.trailing_zeros() as usize;
+                inner &= inner - 1;
+                let x = ((h.tn[i].to_bits() as u64) << 32) | node.child[i] as u64;
+                let mut b = k;
+                while b > 0 && keys[b - 1] < x {
+                    keys[b] = keys[b - 1];
+                    b -= 1;
+                }
+                keys[b] = x;
+                k += 1;
+            }
+            for &key in &keys[..k - 1] {
+                self.prefetch(key as u32);
+                s.stack.push(key);
+            }
+            s.cur = keys[k - 1] as u32;
+            self.prefetch(s.cur);
+            self.prefetch_block(s.cur);
+            return false;
+        }
+        while let Some(key) = s.stack.pop() {
+            if f32::from_bits((key >> 32) as u32) <= s.tmax * ROBUST {
+                s.cur = key as u32;
+                self.prefetch(s.cur);
+                self.prefetch_block(s.cur);
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Asks for the first triangle block of node `idx` (its six cache lines at most; a hint:
+    /// reads nothing).
+    #[inline(always)]
+    fn prefetch_block(&self, idx: u32) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let b = self.first_block[idx as usize];
+            if b == u32::MAX {
+                return;
+            }
+            let p = self.blocks.as_ptr().wrapping_add(b as usize).cast::<i8>();
+            for line in 0..6 {
+                // SAFETY: a prefetch hint reads nothing and cannot fault.
+                #[allow(unsafe_code)]
+                unsafe {
+                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                    _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line));
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (idx, &self.first_block);
     }
 
     /// Asks for the four cache lines of node `idx` (a hint: reads nothing).
@@ -419,49 +341,57 @@ impl Bvh {
         let _ = idx;
     }
 
-    /// Whether anything is hit along `r`, skipping triangles whose id is in `ignore`: at each
-    /// node the hit leaf triangles first, then the hit internal children in slot order.
+    /// Whether anything is hit along `r`, skipping triangles whose id is in `ignore`:
+    /// [`Bvh::any_step`] until the ray is done.
     #[inline(always)]
-    fn traverse<const KZ: usize, const SIMD: bool>(
-        &self,
-        r: &PreparedRay,
-        ignore: [u32; 2],
-    ) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        let nr = NodeRay::new(r);
-        let mut stack: Stack<u32> = Stack::new();
-        let tmax = r.tmax;
-        let mut cur = 0u32;
+    fn traverse<const SIMD: bool>(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
+        let mut s = AnyState::new(r, ignore);
         loop {
-            let node = &self.nodes[cur as usize];
-            let h = Self::test_node::<SIMD>(
-                node,
-                r,
-                #[cfg(target_arch = "x86_64")]
-                &nr,
-                tmax,
-            );
-            if h.tris != 0 && self.any_in::<KZ, SIMD>(r, node.base, h.tris, ignore, tmax) {
-                return true;
-            }
-            let mut inner = h.hits & node.imask;
-            if inner != 0 {
-                let first = inner.trailing_zeros() as usize;
-                inner &= inner - 1;
-                while inner != 0 {
-                    let c = node.child[inner.trailing_zeros() as usize];
-                    inner &= inner - 1;
-                    self.prefetch(c);
-                    stack.push(c);
-                }
-                cur = node.child[first];
-                continue;
-            }
-            match stack.pop() {
-                Some(c) => cur = c,
-                None => return false,
+            if let Some(hit) = self.any_step::<SIMD>(&mut s) {
+                return hit;
             }
         }
+    }
+
+    /// One node of the any-hit traversal of `s`: the hit leaf triangles first, then the hit
+    /// internal children in slot order. `Some(answer)` when the ray is done; otherwise the
+    /// node visited next has been asked for (as in [`Bvh::closest_step`]).
+    #[inline(always)]
+    fn any_step<const SIMD: bool>(&self, s: &mut AnyState) -> Option<bool> {
+        let node = &self.nodes[s.cur as usize];
+        let h = Self::test_node::<SIMD>(
+            node,
+            &s.r,
+            #[cfg(target_arch = "x86_64")]
+            &s.nr,
+            s.r.tmax,
+        );
+        if h.tris != 0
+            && by_axis!(s.r.kz, K => self.any_in::<K, SIMD>(&s.r, node.base, h.tris, s.ignore, s.r.tmax))
+        {
+            s.stack.clear();
+            return Some(true);
+        }
+        let mut inner = h.hits & node.imask;
+        if inner != 0 {
+            let first = inner.trailing_zeros() as usize;
+            inner &= inner - 1;
+            while inner != 0 {
+                let c = node.child[inner.trailing_zeros() as usize];
+                inner &= inner - 1;
+                self.prefetch(c);
+                s.stack.push(c);
+            }
+            s.cur = node.child[first];
+        } else {
+            match s.stack.pop() {
+                Some(c) => s.cur = c,
+                None => return Some(false),
+            }
+        }
+        self.prefetch(s.cur);
+        self.prefetch_block(s.cur);
+        None
     }
 
     /// The lanes of `ids` (8) whose id is in `ignore` (and not `NO_ID`). With nothing
@@ -574,10 +504,9 @@ impl Bvh {
     ) -> Option<LeafHit> {
         let mut best = None;
         for (blk, lanes) in node_blocks(base, tris) {
-            let active = lanes & !Self::ignored8::<SIMD>(&self.ids[blk * 8..], ignore);
-            if let Some((j, u, v)) =
-                Self::closest_block::<KZ, SIMD>(r, &self.blocks[blk], active, &mut tmax)
-            {
+            let b = &self.blocks[blk];
+            let active = lanes & !Self::ignored8::<SIMD>(&b.ids, ignore);
+            if let Some((j, u, v)) = Self::closest_block::<KZ, SIMD>(r, &b.tri, active, &mut tmax) {
                 best = Some(LeafHit {
                     prim: blk as u32 * 8 + j,
                     t: tmax,
@@ -602,8 +531,9 @@ impl Bvh {
     ) -> bool {
         // A loop, not `any`: a closure would not inherit the caller's target features.
         for (blk, lanes) in node_blocks(base, tris) {
-            let active = lanes & !Self::ignored8::<SIMD>(&self.ids[blk * 8..], ignore);
-            if Self::any_block::<KZ, SIMD>(r, &self.blocks[blk], active, tmax) {
+            let b = &self.blocks[blk];
+            let active = lanes & !Self::ignored8::<SIMD>(&b.ids, ignore);
+            if Self::any_block::<KZ, SIMD>(r, &b.tri, active, tmax) {
                 return true;
             }
         }
@@ -698,59 +628,6 @@ impl Bvh {
         }
         closest_chunk_inline::<false>(self, rays, ignore, out)
     }
-
-    // ---- convex-region query -----------------------------------------------------------------
-
-    /// Calls `visit(build_index)` for every kept triangle not ignored and not entirely outside one
-    /// plane, until `visit` returns `true` (stop). Returns whether it stopped.
-    pub fn convex(
-        &self,
-        planes: &[DVec4],
-        ignore: [u32; 2],
-        mut visit: impl FnMut(u32) -> bool,
-    ) -> bool {
-        if self.nodes.is_empty() {
-            return false;
-        }
-        let outside_box = |lo: DVec3, hi: DVec3| {
-            planes.iter().any(|pl| {
-                let n = pl.truncate();
-                let x = DVec3::select(n.cmpge(DVec3::ZERO), hi, lo);
-                n.dot(x) + pl.w < 0.0
-            })
-        };
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
-        stack.push(0);
-        while let Some(ni) = stack.pop() {
-            let node = &self.nodes[ni as usize];
-            for ch in 0..8 {
-                let (lo, hi) = node.bounds(ch);
-                let (lo, hi) = (Vec3::from(lo).as_dvec3(), Vec3::from(hi).as_dvec3());
-                // Empty slots (lo > hi) and boxes entirely outside one plane.
-                if lo.cmpgt(hi).any() || outside_box(lo, hi) {
-                    continue;
-                }
-                if node.imask >> ch & 1 == 1 {
-                    stack.push(node.child[ch]);
-                    continue;
-                }
-                let mut bits = node.child[ch];
-                while bits != 0 {
-                    let prim = (node.base + bits.trailing_zeros()) as usize;
-                    bits &= bits - 1;
-                    let id = self.ids[prim];
-                    if (id == ignore[0] || id == ignore[1]) && id != super::NO_ID {
-                        continue;
-                    }
-                    let k = self.orig[prim];
-                    if !triangle_outside(&self.tris64[k as usize], planes) && visit(k) {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
-    }
 }
 
 /// The blocks of a node's triangles `base + k` for the bits `k` of `tris` (`base` a multiple of
@@ -787,15 +664,6 @@ fn ignored8_avx2(ids: &[u32; 8], ignore: [u32; 2]) -> u32 {
     _mm256_movemask_ps(_mm256_castsi256_ps(hit)) as u32
 }
 
-/// Whether all three vertices are strictly outside one plane (`n.x + d < 0`).
-#[inline]
-pub(crate) fn triangle_outside(t: &[DVec3; 3], planes: &[DVec4]) -> bool {
-    planes.iter().any(|pl| {
-        let n = pl.truncate();
-        t.iter().all(|v| n.dot(*v) + pl.w < 0.0)
-    })
-}
-
 #[inline(always)]
 fn occluded_chunk_inline<const SIMD: bool>(
     bvh: &Bvh,
@@ -803,9 +671,46 @@ fn occluded_chunk_inline<const SIMD: bool>(
     ignore: &[[u32; 2]],
     out: &mut [bool],
 ) {
-    for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
-        let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
-        *o = bvh.occluded_inline::<SIMD>(&pr, *ig);
+    let n = rays.len().min(ignore.len()).min(out.len());
+    if bvh.flat.is_some() || bvh.nodes.is_empty() || n == 0 {
+        for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
+            let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
+            *o = bvh.occluded_inline::<SIMD>(&pr, *ig);
+        }
+        return;
+    }
+    // As in `closest_chunk_inline`: `LANES` rays at once, one node of each in turn.
+    let prep = |k: usize| PreparedRay::new(rays[k].origin, rays[k].dir, rays[k].tmax);
+    let first = prep(0);
+    let mut lanes: [AnyState; LANES] = std::array::from_fn(|_| AnyState::new(&first, ignore[0]));
+    let mut ray = [usize::MAX; LANES];
+    let mut next = 0usize;
+    let mut live = 0u32;
+    for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
+        if next < n {
+            st.restart(&prep(next), ignore[next]);
+            *ry = next;
+            next += 1;
+            live |= 1 << l;
+        }
+    }
+    while live != 0 {
+        for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
+            if live >> l & 1 == 0 {
+                continue;
+            }
+            let Some(hit) = bvh.any_step::<SIMD>(st) else {
+                continue;
+            };
+            out[*ry] = hit;
+            if next < n {
+                st.restart(&prep(next), ignore[next]);
+                *ry = next;
+                next += 1;
+            } else {
+                live &= !(1 << l);
+            }
+        }
     }
 }
 
@@ -816,11 +721,68 @@ fn closest_chunk_inline<const SIMD: bool>(
     ignore: &[u32],
     out: &mut [Option<LeafHit>],
 ) {
-    for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
-        let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
-        *o = bvh.closest_inline::<SIMD>(&pr, *ig);
+    let n = rays.len().min(ignore.len()).min(out.len());
+    // Rays from one small region (a sending element, a camera) walk the same nodes one after
+    // another, and one ray at a time the branch predictor learns that walk: interleaved, the
+    // closest-hit walk of Monte Carlo cosine rays in the generated interior ran 3.6-3.7
+    // Mrays/s against 4.5 one at a time with two lanes (3.4 against 4.7 with four). Any hit
+    // gains either way (four lanes: 22.2 against 18.9).
+    if bvh.flat.is_some() || bvh.nodes.is_empty() || n == 0 || coherent(bvh, &rays[..n]) {
+        for ((o, r), ig) in out.iter_mut().zip(rays).zip(ignore) {
+            let pr = PreparedRay::new(r.origin, r.dir, r.tmax);
+            *o = bvh.closest_inline::<SIMD>(&pr, *ig);
+        }
+        return;
+    }
+    // `LANES` rays at once, one node of each in turn: while one waits for its next node the
+    // others compute. A lane whose ray is done takes the next ray.
+    let prep = |k: usize| PreparedRay::new(rays[k].origin, rays[k].dir, rays[k].tmax);
+    let first = prep(0);
+    let mut lanes: [ClosestState; LANES] =
+        std::array::from_fn(|_| ClosestState::new(&first, ignore[0]));
+    let mut ray = [usize::MAX; LANES];
+    let mut next = 0usize;
+    let mut live = 0u32;
+    for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
+        if next < n {
+            st.restart(&prep(next), ignore[next]);
+            *ry = next;
+            next += 1;
+            live |= 1 << l;
+        }
+    }
+    while live != 0 {
+        for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
+            if live >> l & 1 == 0 || !bvh.closest_step::<SIMD>(st) {
+                continue;
+            }
+            out[*ry] = st.hit();
+            if next < n {
+                st.restart(&prep(next), ignore[next]);
+                *ry = next;
+                next += 1;
+            } else {
+                live &= !(1 << l);
+            }
+        }
     }
 }
+
+/// Whether the origins of `rays` (at least one) lie within an eighth of the scene's extent.
+#[inline(always)]
+fn coherent(bvh: &Bvh, rays: &[super::Ray]) -> bool {
+    let (mut lo, mut hi) = (rays[0].origin, rays[0].origin);
+    for r in rays {
+        lo = lo.min(r.origin);
+        hi = hi.max(r.origin);
+    }
+    (hi - lo).max_element() * 8.0 < bvh.extent
+}
+
+/// Rays traced together by the chunked queries, one node of each in turn. Two beat four
+/// (icosphere: closest hit +5%, any hit +6%; interior any hit +3%) and eight: more lanes
+/// overlap more memory waits but mispredict more branches.
+const LANES: usize = 2;
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
@@ -857,6 +819,102 @@ fn detect_simd() -> bool {
     }
 }
 
+/// A ray's any-hit traversal between nodes ([`Bvh::any_step`]).
+struct AnyState {
+    r: PreparedRay,
+    #[cfg(target_arch = "x86_64")]
+    nr: NodeRay,
+    ignore: [u32; 2],
+    stack: Stack<u32>,
+    /// The node to visit next.
+    cur: u32,
+}
+
+impl AnyState {
+    #[inline(always)]
+    fn new(r: &PreparedRay, ignore: [u32; 2]) -> Self {
+        AnyState {
+            r: *r,
+            #[cfg(target_arch = "x86_64")]
+            nr: NodeRay::new(r),
+            ignore,
+            stack: Stack::new(),
+            cur: 0,
+        }
+    }
+
+    /// Starts ray `r` from the root (the stack is empty when a ray is done).
+    #[inline(always)]
+    fn restart(&mut self, r: &PreparedRay, ignore: [u32; 2]) {
+        debug_assert_eq!(self.stack.n, 0, "a lane restarts with its stack empty");
+        self.r = *r;
+        #[cfg(target_arch = "x86_64")]
+        {
+            self.nr = NodeRay::new(r);
+        }
+        self.ignore = ignore;
+        self.cur = 0;
+    }
+}
+
+/// A ray's closest-hit traversal between nodes ([`Bvh::closest_step`]).
+struct ClosestState {
+    r: PreparedRay,
+    #[cfg(target_arch = "x86_64")]
+    nr: NodeRay,
+    ignore: u32,
+    stack: Stack<u64>,
+    /// The node to visit next.
+    cur: u32,
+    tmax: f32,
+    best_p: u32,
+    best_u: f32,
+    best_v: f32,
+}
+
+impl ClosestState {
+    #[inline(always)]
+    fn new(r: &PreparedRay, ignore: u32) -> Self {
+        ClosestState {
+            r: *r,
+            #[cfg(target_arch = "x86_64")]
+            nr: NodeRay::new(r),
+            ignore,
+            stack: Stack::new(),
+            cur: 0,
+            tmax: r.tmax,
+            best_p: u32::MAX,
+            best_u: 0.0,
+            best_v: 0.0,
+        }
+    }
+
+    /// Starts ray `r` from the root (the stack is empty when a ray is done).
+    #[inline(always)]
+    fn restart(&mut self, r: &PreparedRay, ignore: u32) {
+        debug_assert_eq!(self.stack.n, 0, "a lane restarts with its stack empty");
+        self.r = *r;
+        #[cfg(target_arch = "x86_64")]
+        {
+            self.nr = NodeRay::new(r);
+        }
+        self.ignore = ignore;
+        self.cur = 0;
+        self.tmax = r.tmax;
+        self.best_p = u32::MAX;
+    }
+
+    #[inline(always)]
+    fn hit(&self) -> Option<LeafHit> {
+        (self.best_p != u32::MAX).then_some(LeafHit {
+            prim: self.best_p,
+            t: self.tmax,
+            u: self.best_u,
+            v: self.best_v,
+        })
+    }
+}
+
 /// Traversal stack: 32 entries inline (left uninitialised), spilling to a heap `Vec` (allocated
 /// only when used). `n` counts all entries; entries `32..` live in `spill`.
 struct Stack<T: Copy = (u32, u32)> {
@@ -883,6 +941,13 @@ impl<T: Copy> Stack<T> {
             self.spill.push(v);
         }
         self.n += 1;
+    }
+
+    /// Drops every entry.
+    #[inline(always)]
+    fn clear(&mut self) {
+        self.n = 0;
+        self.spill.clear();
     }
 
     #[inline(always)]

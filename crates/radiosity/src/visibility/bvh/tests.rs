@@ -3,7 +3,9 @@
 
 use super::node::*;
 use super::*;
+use crate::visibility::tri::pack;
 use crate::visibility::workloads::{icosphere, random_rays};
+use crate::visibility::NO_ID;
 
 /// Whole traversals, AVX2 against the portable fallback (what a CPU without AVX2/FMA
 /// runs): the same answer for every ray, occlusion with and without ignored ids, closest
@@ -140,19 +142,19 @@ fn leaf_blocks_hold_each_triangle_once() {
     tris[5][1].x = f64::NAN; // left out of the tree
     let ids: Vec<u32> = (0..tris.len() as u32).map(|k| k / 2).collect();
     let bvh = Bvh::build(&tris, &ids);
-    assert_eq!(bvh.orig.len(), bvh.blocks.len() * 8);
-    assert_eq!(bvh.ids.len(), bvh.orig.len());
+    let lanes_total = bvh.blocks.len() * 8;
     let mut seen = vec![0u32; tris.len()];
-    for (p, &o) in bvh.orig.iter().enumerate() {
-        let lane = bvh.blocks[p / 8].get(p % 8);
+    for p in 0..lanes_total {
+        let o = bvh.orig(p as u32);
+        let lane = bvh.blocks[p / 8].tri.get(p % 8);
         if o == u32::MAX {
-            assert_eq!(bvh.ids[p], super::super::NO_ID);
+            assert_eq!(bvh.id(p as u32), super::super::NO_ID);
             assert!(lane.iter().all(|c| c.is_nan()));
             continue;
         }
         seen[o as usize] += 1;
         assert_eq!(lane, pack(&tris[o as usize]));
-        assert_eq!(bvh.ids[p], ids[o as usize]);
+        assert_eq!(bvh.id(p as u32), ids[o as usize]);
     }
     for (k, &n) in seen.iter().enumerate() {
         assert_eq!(n, (k != 5) as u32, "triangle {k}");
@@ -179,10 +181,10 @@ fn leaf_blocks_hold_each_triangle_once() {
             while bits != 0 {
                 let p = (node.base + bits.trailing_zeros()) as usize;
                 bits &= bits - 1;
-                let o = bvh.orig[p];
+                let o = bvh.orig(p as u32);
                 assert_ne!(o, u32::MAX, "a leaf lists an unused lane");
                 listed[o as usize] += 1;
-                for v in bvh.blocks[p / 8].get(p % 8).chunks(3) {
+                for v in bvh.blocks[p / 8].tri.get(p % 8).chunks(3) {
                     for k in 0..3 {
                         assert!(
                             lo[k] <= v[k] && v[k] <= hi[k],
@@ -194,11 +196,10 @@ fn leaf_blocks_hold_each_triangle_once() {
         }
     }
     assert_eq!(listed, seen, "each kept triangle in exactly one leaf");
-    let lanes = bvh.orig.len() as f64 / (tris.len() - 1) as f64;
+    let lanes = lanes_total as f64 / (tris.len() - 1) as f64;
     eprintln!(
-        "{} triangles in {} lanes ({lanes:.2}x)",
-        tris.len() - 1,
-        bvh.orig.len()
+        "{} triangles in {lanes_total} lanes ({lanes:.2}x)",
+        tris.len() - 1
     );
     assert!(lanes < 2.5, "{lanes}");
 }
@@ -275,4 +276,79 @@ fn avx2_node_test_matches_portable() {
     }
     eprintln!("{hit_lanes} hit lanes compared");
     assert!(hit_lanes > 5000, "{hit_lanes}");
+}
+
+/// The chunked queries trace `LANES` rays interleaved, a lane taking the next ray when its own
+/// is done: every answer must be the one-ray traversal's to the bit, whatever the run length
+/// (shorter than, equal to and longer than `LANES`), with ignored ids and cut segments, and
+/// with rays that finish at once (miss the root) beside ones that walk deep.
+#[test]
+fn interleaved_chunks_match_one_ray_at_a_time() {
+    let tris = icosphere(4);
+    let ids: Vec<u32> = (0..tris.len() as u32).map(|k| k / 3).collect();
+    let mut rays = random_rays(2000, 5);
+    for (k, r) in rays.iter_mut().enumerate() {
+        match k % 4 {
+            0 => r.tmax = 0.6,
+            1 => r.origin *= 4.0,
+            _ => {}
+        }
+    }
+    for simd in [false, detect_simd()] {
+        let mut bvh = Bvh::build(&tris, &ids);
+        bvh.simd = simd;
+        assert!(bvh.flat.is_none(), "the tree path is the one under test");
+        // Closest hits of a single ray take the one-ray walk, of long runs of these scattered
+        // rays the interleaved one: both are compared below.
+        assert!(coherent(&bvh, &rays[..1]) && !coherent(&bvh, &rays[..7]));
+        let ig1: Vec<u32> = (0..rays.len() as u32)
+            .map(|k| if k % 3 == 0 { NO_ID } else { k % 400 })
+            .collect();
+        let ig2: Vec<[u32; 2]> = ig1.iter().map(|&a| [a, a / 2]).collect();
+        let (mut at, mut hits, mut occluded) = (0, 0, 0);
+        for len in [1, 2, LANES - 1, LANES, LANES + 1, 7, 64, 300, 1000]
+            .into_iter()
+            .cycle()
+        {
+            if at >= rays.len() {
+                break;
+            }
+            let end = (at + len).min(rays.len());
+            let (r, i1, i2) = (&rays[at..end], &ig1[at..end], &ig2[at..end]);
+            // Outputs start at wrong answers (no hit lies at t = -1), so a slot left
+            // unwritten fails.
+            let mut occ: Vec<bool> = (0..r.len())
+                .map(|k| !bvh.occluded(&PreparedRay::new(r[k].origin, r[k].dir, r[k].tmax), i2[k]))
+                .collect();
+            let wrong = LeafHit {
+                prim: 0,
+                t: -1.0,
+                u: 0.0,
+                v: 0.0,
+            };
+            let mut hit = vec![Some(wrong); r.len()];
+            bvh.occluded_chunk(r, i2, &mut occ);
+            bvh.closest_chunk(r, i1, &mut hit);
+            for k in 0..r.len() {
+                let pr = PreparedRay::new(r[k].origin, r[k].dir, r[k].tmax);
+                assert_eq!(occ[k], bvh.occluded(&pr, i2[k]), "ray {}", at + k);
+                let bits = |h: Option<LeafHit>| {
+                    h.map(|h| (h.prim, h.t.to_bits(), h.u.to_bits(), h.v.to_bits()))
+                };
+                assert_eq!(
+                    bits(hit[k]),
+                    bits(bvh.closest(&pr, i1[k])),
+                    "ray {}",
+                    at + k
+                );
+                hits += hit[k].is_some() as usize;
+                occluded += occ[k] as usize;
+            }
+            at = end;
+        }
+        assert!(
+            hits > 300 && occluded > 300,
+            "{hits} hits, {occluded} occluded"
+        );
+    }
 }
