@@ -176,7 +176,7 @@ impl Bvh {
         match &self.flat {
             Some(f) => by_axis!(r.kz, K => self.flat_any::<K, SIMD>(f, r, ignore)),
             None if self.nodes.is_empty() => false,
-            None => self.traverse::<SIMD>(r, ignore),
+            None => self.walk::<AnyState, SIMD>(r, ignore),
         }
     }
 
@@ -186,7 +186,7 @@ impl Bvh {
         match &self.flat {
             Some(f) => by_axis!(r.kz, K => self.flat_closest::<K, SIMD>(f, r, ignore)),
             None if self.nodes.is_empty() => None,
-            None => self.traverse_closest::<SIMD>(r, ignore),
+            None => self.walk::<ClosestState, SIMD>(r, ignore),
         }
     }
 
@@ -208,13 +208,16 @@ impl Bvh {
         node_test(node, r, tmax)
     }
 
-    /// Closest hit along `r`, skipping triangles with id `ignore`: [`Bvh::closest_step`] until
-    /// the ray is done.
+    /// The answer for one ray `r` (skipping triangles whose id is in `ignore`): `W`'s steps
+    /// until the ray is done.
     #[inline(always)]
-    fn traverse_closest<const SIMD: bool>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
-        let mut s = ClosestState::new(r, ignore);
-        while !self.closest_step::<SIMD>(&mut s) {}
-        s.hit()
+    fn walk<W: Walk, const SIMD: bool>(&self, r: &PreparedRay, ignore: W::Ignore) -> W::Out {
+        let mut s = W::new(r, ignore);
+        loop {
+            if let Some(out) = s.step::<SIMD>(self) {
+                return out;
+            }
+        }
     }
 
     /// One node of the closest-hit traversal of `s` (near-to-far); returns whether the ray is
@@ -339,18 +342,6 @@ impl Bvh {
         }
         #[cfg(not(target_arch = "x86_64"))]
         let _ = idx;
-    }
-
-    /// Whether anything is hit along `r`, skipping triangles whose id is in `ignore`:
-    /// [`Bvh::any_step`] until the ray is done.
-    #[inline(always)]
-    fn traverse<const SIMD: bool>(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
-        let mut s = AnyState::new(r, ignore);
-        loop {
-            if let Some(hit) = self.any_step::<SIMD>(&mut s) {
-                return hit;
-            }
-        }
     }
 
     /// One node of the any-hit traversal of `s`: the hit leaf triangles first, then the hit
@@ -679,39 +670,7 @@ fn occluded_chunk_inline<const SIMD: bool>(
         }
         return;
     }
-    // As in `closest_chunk_inline`: `LANES` rays at once, one node of each in turn.
-    let prep = |k: usize| PreparedRay::new(rays[k].origin, rays[k].dir, rays[k].tmax);
-    let first = prep(0);
-    let mut lanes: [AnyState; LANES] = std::array::from_fn(|_| AnyState::new(&first, ignore[0]));
-    let mut ray = [usize::MAX; LANES];
-    let mut next = 0usize;
-    let mut live = 0u32;
-    for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
-        if next < n {
-            st.restart(&prep(next), ignore[next]);
-            *ry = next;
-            next += 1;
-            live |= 1 << l;
-        }
-    }
-    while live != 0 {
-        for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
-            if live >> l & 1 == 0 {
-                continue;
-            }
-            let Some(hit) = bvh.any_step::<SIMD>(st) else {
-                continue;
-            };
-            out[*ry] = hit;
-            if next < n {
-                st.restart(&prep(next), ignore[next]);
-                *ry = next;
-                next += 1;
-            } else {
-                live &= !(1 << l);
-            }
-        }
-    }
+    interleaved::<AnyState, SIMD>(bvh, &rays[..n], &ignore[..n], &mut out[..n]);
 }
 
 #[inline(always)]
@@ -734,29 +693,38 @@ fn closest_chunk_inline<const SIMD: bool>(
         }
         return;
     }
-    // `LANES` rays at once, one node of each in turn: while one waits for its next node the
-    // others compute. A lane whose ray is done takes the next ray.
+    interleaved::<ClosestState, SIMD>(bvh, &rays[..n], &ignore[..n], &mut out[..n]);
+}
+
+/// `out[k]` for `rays[k]` with `ignore[k]` (slices of one length, at least one ray), `LANES`
+/// rays at once, one node of each in turn: while one waits for its next node the other
+/// computes. A lane whose ray is done takes the next ray.
+#[inline(always)]
+fn interleaved<W: Walk, const SIMD: bool>(
+    bvh: &Bvh,
+    rays: &[super::Ray],
+    ignore: &[W::Ignore],
+    out: &mut [W::Out],
+) {
+    let n = rays.len();
     let prep = |k: usize| PreparedRay::new(rays[k].origin, rays[k].dir, rays[k].tmax);
-    let first = prep(0);
-    let mut lanes: [ClosestState; LANES] =
-        std::array::from_fn(|_| ClosestState::new(&first, ignore[0]));
-    let mut ray = [usize::MAX; LANES];
-    let mut next = 0usize;
-    let mut live = 0u32;
-    for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
-        if next < n {
-            st.restart(&prep(next), ignore[next]);
-            *ry = next;
-            next += 1;
-            live |= 1 << l;
-        }
-    }
+    // Lanes beyond the rays start as copies of the last one and are never stepped.
+    let mut lanes: [W; LANES] = std::array::from_fn(|l| {
+        let k = l.min(n - 1);
+        W::new(&prep(k), ignore[k])
+    });
+    let mut ray: [usize; LANES] = std::array::from_fn(|l| l);
+    let mut next = LANES.min(n);
+    let mut live = (1u32 << next) - 1;
     while live != 0 {
         for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
-            if live >> l & 1 == 0 || !bvh.closest_step::<SIMD>(st) {
+            if live >> l & 1 == 0 {
                 continue;
             }
-            out[*ry] = st.hit();
+            let Some(answer) = st.step::<SIMD>(bvh) else {
+                continue;
+            };
+            out[*ry] = answer;
             if next < n {
                 st.restart(&prep(next), ignore[next]);
                 *ry = next;
@@ -819,6 +787,19 @@ fn detect_simd() -> bool {
     }
 }
 
+/// A ray's walk through the tree between nodes, for [`Bvh::walk`] and [`interleaved`].
+trait Walk: Sized {
+    /// The ids whose triangles the ray skips.
+    type Ignore: Copy;
+    /// The ray's answer.
+    type Out;
+    fn new(r: &PreparedRay, ignore: Self::Ignore) -> Self;
+    /// Starts ray `r` from the root (the stack is empty when a ray is done).
+    fn restart(&mut self, r: &PreparedRay, ignore: Self::Ignore);
+    /// One node; the answer once the ray is done.
+    fn step<const SIMD: bool>(&mut self, bvh: &Bvh) -> Option<Self::Out>;
+}
+
 /// A ray's any-hit traversal between nodes ([`Bvh::any_step`]).
 struct AnyState {
     r: PreparedRay,
@@ -830,7 +811,10 @@ struct AnyState {
     cur: u32,
 }
 
-impl AnyState {
+impl Walk for AnyState {
+    type Ignore = [u32; 2];
+    type Out = bool;
+
     #[inline(always)]
     fn new(r: &PreparedRay, ignore: [u32; 2]) -> Self {
         AnyState {
@@ -843,7 +827,6 @@ impl AnyState {
         }
     }
 
-    /// Starts ray `r` from the root (the stack is empty when a ray is done).
     #[inline(always)]
     fn restart(&mut self, r: &PreparedRay, ignore: [u32; 2]) {
         debug_assert_eq!(self.stack.n, 0, "a lane restarts with its stack empty");
@@ -854,6 +837,11 @@ impl AnyState {
         }
         self.ignore = ignore;
         self.cur = 0;
+    }
+
+    #[inline(always)]
+    fn step<const SIMD: bool>(&mut self, bvh: &Bvh) -> Option<bool> {
+        bvh.any_step::<SIMD>(self)
     }
 }
 
@@ -872,7 +860,10 @@ struct ClosestState {
     best_v: f32,
 }
 
-impl ClosestState {
+impl Walk for ClosestState {
+    type Ignore = u32;
+    type Out = Option<LeafHit>;
+
     #[inline(always)]
     fn new(r: &PreparedRay, ignore: u32) -> Self {
         ClosestState {
@@ -889,7 +880,6 @@ impl ClosestState {
         }
     }
 
-    /// Starts ray `r` from the root (the stack is empty when a ray is done).
     #[inline(always)]
     fn restart(&mut self, r: &PreparedRay, ignore: u32) {
         debug_assert_eq!(self.stack.n, 0, "a lane restarts with its stack empty");
@@ -904,6 +894,13 @@ impl ClosestState {
         self.best_p = u32::MAX;
     }
 
+    #[inline(always)]
+    fn step<const SIMD: bool>(&mut self, bvh: &Bvh) -> Option<Option<LeafHit>> {
+        bvh.closest_step::<SIMD>(self).then(|| self.hit())
+    }
+}
+
+impl ClosestState {
     #[inline(always)]
     fn hit(&self) -> Option<LeafHit> {
         (self.best_p != u32::MAX).then_some(LeafHit {
