@@ -914,7 +914,7 @@ impl ClosestState {
 
 /// Traversal stack: 32 entries inline (left uninitialised), spilling to a heap `Vec` (allocated
 /// only when used). `n` counts all entries; entries `32..` live in `spill`.
-struct Stack<T: Copy = (u32, u32)> {
+struct Stack<T: Copy> {
     a: [std::mem::MaybeUninit<T>; 32],
     n: usize,
     spill: Vec<T>,
