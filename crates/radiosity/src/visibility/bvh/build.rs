@@ -64,7 +64,7 @@ impl Bvh {
         // (offsets below 24) moved to whole blocks of their own.
         let mut nodes = vec![Node::EMPTY; cw.nodes.len()];
         let (mut blocks, mut leaf_ids, mut orig) = (Vec::new(), Vec::new(), Vec::new());
-        let mut first_block = vec![u32::MAX; cw.nodes.len()];
+        let mut first_block = vec![0u32; cw.nodes.len()];
         for ((cn, node), fb) in cw.nodes.iter().zip(&mut nodes).zip(&mut first_block) {
             let old = cn.primitive_base_idx;
             let mut span = 0;

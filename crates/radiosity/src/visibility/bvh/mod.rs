@@ -29,8 +29,8 @@
 //!   nothing is ignored (in the any-hit loop too). Any hit (`any_step`): leaves first, then
 //!   the internal children in slot order.
 //! - Interleaving: the chunked queries (`closest_chunk`, `occluded_chunk`: the batch queries,
-//!   and what the Monte Carlo solvers and the renderer use for most of their rays) trace `LANES` (2) rays at once, one node of each in turn, each
-//!   lane taking the next ray of the chunk when its own is done (Kocberber et al.'s
+//!   and what the Monte Carlo solvers and the renderer use for most of their rays) trace two
+//!   rays at once, one node of each in turn, each lane taking the next ray of the chunk when its own is done (Kocberber et al.'s
 //!   "asynchronous memory access chaining", 2015). A scattered ray on a large scene waits on
 //!   memory at every node (the icosphere's 8.3k nodes and 13k blocks, 6.7 MB, are past L2):
 //!   the node visited next is asked for before the step returns, and the other lane's step
@@ -50,7 +50,12 @@
 //!   shared edge) go to the lowest leaf-order triangle of a node's blocks, and in [`Flat`]
 //!   scenes to the lowest of all: either triangle is a right answer.
 //! - Prefetch: the four cache lines of every child pushed on the stack are asked for when it
-//!   is pushed, and the node visited next with its first leaf block when it is chosen.
+//!   is pushed, and the node visited next with its first leaf block when it is chosen: the
+//!   block's first five lines (its triangles, and its ids on even blocks), without a branch
+//!   (a node without leaf children asks for block 0, which stays cached). Against asking for
+//!   all six lines behind a branch on "has leaves" (icosphere, paired medians of 6-8 runs):
+//!   closest hit +5-6% and any hit +6% from the branch, +2-3% more from five lines; four
+//!   lines measured 0.96-1.00.
 //! - No allocation per ray: each lane's traversal stack lives on the machine stack (32
 //!   entries, deeper trees spill to a `Vec` that only allocates when used).
 //! - Triangles with a non-finite f32 coordinate are left out of the tree (never hit, never
@@ -100,8 +105,8 @@ pub(crate) struct Bvh {
     /// Triangles in leaf order, eight to a block with their ids and build-input indices;
     /// each node's leaf triangles start a block (its [`Node::base`] is a multiple of 8).
     blocks: Vec<LeafBlock>,
-    /// Per node, its first triangle block (`u32::MAX` when it has no leaf children), so the
-    /// block can be asked for together with the node.
+    /// Per node, its first triangle block (0 when it has no leaf children), so the block can
+    /// be asked for together with the node.
     first_block: Vec<u32>,
     /// The input triangles (build-input order), for the exact convex-region test.
     tris64: Vec<[DVec3; 3]>,
@@ -301,18 +306,15 @@ impl Bvh {
         true
     }
 
-    /// Asks for the first triangle block of node `idx` (its six cache lines at most; a hint:
+    /// Asks for the first triangle block of node `idx` (five of its cache lines; a hint:
     /// reads nothing).
     #[inline(always)]
     fn prefetch_block(&self, idx: u32) {
         #[cfg(target_arch = "x86_64")]
         {
             let b = self.first_block[idx as usize];
-            if b == u32::MAX {
-                return;
-            }
             let p = self.blocks.as_ptr().wrapping_add(b as usize).cast::<i8>();
-            for line in 0..6 {
+            for line in 0..5 {
                 // SAFETY: a prefetch hint reads nothing and cannot fault.
                 #[allow(unsafe_code)]
                 unsafe {
@@ -696,9 +698,13 @@ fn closest_chunk_inline<const SIMD: bool>(
     interleaved::<ClosestState, SIMD>(bvh, &rays[..n], &ignore[..n], &mut out[..n]);
 }
 
-/// `out[k]` for `rays[k]` with `ignore[k]` (slices of one length, at least one ray), `LANES`
-/// rays at once, one node of each in turn: while one waits for its next node the other
-/// computes. A lane whose ray is done takes the next ray.
+/// `out[k]` for `rays[k]` with `ignore[k]` (slices of one length, at least one ray), two rays
+/// at once, one node of each in turn: while one waits for its next node the other computes.
+/// A lane whose ray is done takes the next ray. Two lanes beat four (icosphere: closest hit
+/// +5%, any hit +6%; interior any hit +3%) and eight: more lanes overlap more memory waits but
+/// mispredict more branches. Written out for two (no per-lane bookkeeping in the loop): +1.5%
+/// closest and +2% any hit on the icosphere against a loop over a lane array (paired medians
+/// of 8 and 6 runs).
 #[inline(always)]
 fn interleaved<W: Walk, const SIMD: bool>(
     bvh: &Bvh,
@@ -708,30 +714,43 @@ fn interleaved<W: Walk, const SIMD: bool>(
 ) {
     let n = rays.len();
     let prep = |k: usize| PreparedRay::new(rays[k].origin, rays[k].dir, rays[k].tmax);
-    // Lanes beyond the rays start as copies of the last one and are never stepped.
-    let mut lanes: [W; LANES] = std::array::from_fn(|l| {
-        let k = l.min(n - 1);
-        W::new(&prep(k), ignore[k])
-    });
-    let mut ray: [usize; LANES] = std::array::from_fn(|l| l);
-    let mut next = LANES.min(n);
-    let mut live = (1u32 << next) - 1;
-    while live != 0 {
-        for (l, (st, ry)) in lanes.iter_mut().zip(&mut ray).enumerate() {
-            if live >> l & 1 == 0 {
-                continue;
+    if n == 1 {
+        out[0] = bvh.walk::<W, SIMD>(&prep(0), ignore[0]);
+        return;
+    }
+    // When the rays run out, the other lane's ray is finished alone.
+    let (mut a, mut b) = (W::new(&prep(0), ignore[0]), W::new(&prep(1), ignore[1]));
+    let (mut ra, mut rb, mut next) = (0usize, 1usize, 2usize);
+    loop {
+        if let Some(answer) = a.step::<SIMD>(bvh) {
+            out[ra] = answer;
+            if next == n {
+                out[rb] = finish::<W, SIMD>(bvh, &mut b);
+                return;
             }
-            let Some(answer) = st.step::<SIMD>(bvh) else {
-                continue;
-            };
-            out[*ry] = answer;
-            if next < n {
-                st.restart(&prep(next), ignore[next]);
-                *ry = next;
-                next += 1;
-            } else {
-                live &= !(1 << l);
+            a.restart(&prep(next), ignore[next]);
+            ra = next;
+            next += 1;
+        }
+        if let Some(answer) = b.step::<SIMD>(bvh) {
+            out[rb] = answer;
+            if next == n {
+                out[ra] = finish::<W, SIMD>(bvh, &mut a);
+                return;
             }
+            b.restart(&prep(next), ignore[next]);
+            rb = next;
+            next += 1;
+        }
+    }
+}
+
+/// Steps `s` until its ray is done.
+#[inline(always)]
+fn finish<W: Walk, const SIMD: bool>(bvh: &Bvh, s: &mut W) -> W::Out {
+    loop {
+        if let Some(answer) = s.step::<SIMD>(bvh) {
+            return answer;
         }
     }
 }
@@ -746,11 +765,6 @@ fn coherent(bvh: &Bvh, rays: &[super::Ray]) -> bool {
     }
     (hi - lo).max_element() * 8.0 < bvh.extent
 }
-
-/// Rays traced together by the chunked queries, one node of each in turn. Two beat four
-/// (icosphere: closest hit +5%, any hit +6%; interior any hit +3%) and eight: more lanes
-/// overlap more memory waits but mispredict more branches.
-const LANES: usize = 2;
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]

@@ -278,9 +278,9 @@ fn avx2_node_test_matches_portable() {
     assert!(hit_lanes > 5000, "{hit_lanes}");
 }
 
-/// The chunked queries trace `LANES` rays interleaved, a lane taking the next ray when its own
-/// is done: every answer must be the one-ray traversal's to the bit, whatever the run length
-/// (shorter than, equal to and longer than `LANES`), with ignored ids and cut segments, and
+/// The chunked queries trace two rays interleaved, a lane taking the next ray when its own is
+/// done: every answer must be the one-ray traversal's to the bit, whatever the run length
+/// (one ray, two, three, odd and even), with ignored ids and cut segments, and
 /// with rays that finish at once (miss the root) beside ones that walk deep.
 #[test]
 fn interleaved_chunks_match_one_ray_at_a_time() {
@@ -306,10 +306,7 @@ fn interleaved_chunks_match_one_ray_at_a_time() {
             .collect();
         let ig2: Vec<[u32; 2]> = ig1.iter().map(|&a| [a, a / 2]).collect();
         let (mut at, mut hits, mut occluded) = (0, 0, 0);
-        for len in [1, 2, LANES - 1, LANES, LANES + 1, 7, 64, 300, 1000]
-            .into_iter()
-            .cycle()
-        {
+        for len in [1, 2, 3, 4, 7, 64, 300, 1000].into_iter().cycle() {
             if at >= rays.len() {
                 break;
             }
