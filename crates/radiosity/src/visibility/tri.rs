@@ -185,35 +185,35 @@ pub(crate) struct Hits8 {
 
 /// [`intersect_k`] on the eight triangles of `b` at once (the lanes in `active`), in AVX2 with
 /// the same operations in the same order, so every lane that [`Hits8::hit`] reports carries the
-/// scalar test's bits. FMA is never used here: the scalar test rounds each product.
+/// scalar test's bits. FMA is never used here: the scalar test rounds each product. The
+/// projection axis is read from the ray and picks the rows loaded (addresses, not code): no
+/// dispatch on the axis before the call, which the branch predictor cannot learn for scattered
+/// rays (icosphere, paired medians of 8 runs: any hit +7-12%, closest hit +1-5% against a test
+/// compiled per axis).
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2,fma")]
-pub(crate) fn intersect8_avx2<const KZ: usize>(
-    r: &PreparedRay,
-    b: &TriBlock,
-    active: u32,
-    tmax: f32,
-) -> Hits8 {
+pub(crate) fn intersect8_avx2(r: &PreparedRay, b: &TriBlock, active: u32, tmax: f32) -> Hits8 {
     use std::arch::x86_64::*;
-    let kx = (KZ + 1) % 3;
-    let ky = (KZ + 2) % 3;
+    let kz = r.kz.min(2);
+    let kx = if kz == 2 { 0 } else { kz + 1 };
+    let ky = if kx == 2 { 0 } else { kx + 1 };
     // SAFETY: `TriBlock` is 32-byte aligned and each row is 8 f32s (32 bytes).
     #[allow(unsafe_code)]
     let ld = |k: usize| unsafe { _mm256_load_ps(b.c[k].as_ptr()) };
     let (ox, oy, oz) = (
         _mm256_set1_ps(r.o[kx]),
         _mm256_set1_ps(r.o[ky]),
-        _mm256_set1_ps(r.o[KZ]),
+        _mm256_set1_ps(r.o[kz]),
     );
     let (sx, sy, sz) = (
         _mm256_set1_ps(r.s[0]),
         _mm256_set1_ps(r.s[1]),
         _mm256_set1_ps(r.s[2]),
     );
-    let az = _mm256_sub_ps(ld(KZ), oz);
-    let bz = _mm256_sub_ps(ld(3 + KZ), oz);
-    let cz = _mm256_sub_ps(ld(6 + KZ), oz);
+    let az = _mm256_sub_ps(ld(kz), oz);
+    let bz = _mm256_sub_ps(ld(3 + kz), oz);
+    let cz = _mm256_sub_ps(ld(6 + kz), oz);
     let ax = _mm256_sub_ps(_mm256_sub_ps(ld(kx), ox), _mm256_mul_ps(sx, az));
     let ay = _mm256_sub_ps(_mm256_sub_ps(ld(ky), oy), _mm256_mul_ps(sy, az));
     let bx = _mm256_sub_ps(_mm256_sub_ps(ld(3 + kx), ox), _mm256_mul_ps(sx, bz));
@@ -381,11 +381,7 @@ mod tests {
             let active = (rng.next_u64() & 0xff) as u32 | 1;
             // SAFETY: AVX2 and FMA were detected above.
             #[allow(unsafe_code)]
-            let h = match r.kz {
-                0 => unsafe { intersect8_avx2::<0>(&r, &b, active, tmax) },
-                1 => unsafe { intersect8_avx2::<1>(&r, &b, active, tmax) },
-                _ => unsafe { intersect8_avx2::<2>(&r, &b, active, tmax) },
-            };
+            let h = unsafe { intersect8_avx2(&r, &b, active, tmax) };
             assert_eq!(h.hit & h.exact, 0);
             assert_eq!((h.hit | h.exact) & !active, 0);
             for j in 0..8 {

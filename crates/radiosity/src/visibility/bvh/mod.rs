@@ -40,8 +40,10 @@
 //!   learns their common walk, which interleaving hides (Monte Carlo rays in the generated
 //!   interior: 3.6-3.7 against 4.5 Mrays/s). Any hit gains either way. What it bought is in
 //!   BENCHMARKS.md ("Interleaved rays").
-//! - Triangle test: watertight (see `tri.rs`), specialised on the ray's dominant axis (one
-//!   dispatch per node's blocks; a traversal compiled per axis measured no faster). Each
+//! - Triangle test: watertight (see `tri.rs`) on the ray's dominant axis: the AVX2 test reads
+//!   the axis from the ray and picks the rows it loads (no dispatch; against a test compiled
+//!   per axis, icosphere any hit +7-12%, closest +1-5%), the scalar test is compiled per axis
+//!   (one dispatch per node's blocks; a traversal compiled per axis measured no faster). Each
 //!   node's leaf triangles are stored in whole blocks of eight (structure of arrays, 1.25x the
 //!   lanes of triangles on an icosphere), and a node's hit leaves are tested eight at a time in
 //!   AVX2 (`intersect8_avx2`, bit for bit the scalar test). On one thread, 1M rays: Cornell
@@ -63,7 +65,7 @@
 
 #[cfg(target_arch = "x86_64")]
 use super::tri::intersect8_avx2;
-use super::tri::{intersect_k, PreparedRay, TriBlock};
+use super::tri::{intersect, intersect_k, PreparedRay, TriBlock};
 use glam::DVec3;
 
 mod build;
@@ -75,8 +77,19 @@ use node::{node_test, Node, NodeHits};
 use node::{node_test_avx2, NodeRay};
 
 /// `by_axis!(kz, K => expr)`: `expr` with the const `K` set to the ray's projection axis `kz`
-/// (0, 1 or 2), so the triangle tests are compiled once per axis.
+/// (0, 1 or 2), so the scalar triangle tests are compiled once per axis.
+/// `by_axis!(SIMD, kz, K => expr)`: the same when `!SIMD`; with `SIMD`, `expr` once with `K = 0`
+/// and no dispatch (the AVX2 triangle test reads the axis from the ray; only its rare exact
+/// fallback dispatches).
 macro_rules! by_axis {
+    ($simd:ident, $kz:expr, $k:ident => $e:expr) => {
+        if $simd {
+            const $k: usize = 0;
+            $e
+        } else {
+            by_axis!($kz, $k => $e)
+        }
+    };
     ($kz:expr, $k:ident => $e:expr) => {
         match $kz {
             0 => {
@@ -179,7 +192,7 @@ impl Bvh {
     #[inline(always)]
     fn occluded_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
         match &self.flat {
-            Some(f) => by_axis!(r.kz, K => self.flat_any::<K, SIMD>(f, r, ignore)),
+            Some(f) => by_axis!(SIMD, r.kz, K => self.flat_any::<K, SIMD>(f, r, ignore)),
             None if self.nodes.is_empty() => false,
             None => self.walk::<AnyState, SIMD>(r, ignore),
         }
@@ -189,7 +202,7 @@ impl Bvh {
     #[inline(always)]
     fn closest_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
         match &self.flat {
-            Some(f) => by_axis!(r.kz, K => self.flat_closest::<K, SIMD>(f, r, ignore)),
+            Some(f) => by_axis!(SIMD, r.kz, K => self.flat_closest::<K, SIMD>(f, r, ignore)),
             None if self.nodes.is_empty() => None,
             None => self.walk::<ClosestState, SIMD>(r, ignore),
         }
@@ -245,7 +258,7 @@ impl Bvh {
         let mut inner = h.hits & node.imask;
         if h.tris != 0 {
             let ignore = [s.ignore, super::NO_ID];
-            let best = by_axis!(s.r.kz, K => self.closest_in::<K, SIMD>(&s.r, node.base, h.tris, ignore, s.tmax));
+            let best = by_axis!(SIMD, s.r.kz, K => self.closest_in::<K, SIMD>(&s.r, node.base, h.tris, ignore, s.tmax));
             if let Some(b) = best {
                 (s.best_p, s.tmax, s.best_u, s.best_v) = (b.prim, b.t, b.u, b.v);
                 // Children entered beyond the new hit are dropped (the node test used the
@@ -360,7 +373,7 @@ impl Bvh {
             s.r.tmax,
         );
         if h.tris != 0
-            && by_axis!(s.r.kz, K => self.any_in::<K, SIMD>(&s.r, node.base, h.tris, s.ignore, s.r.tmax))
+            && by_axis!(SIMD, s.r.kz, K => self.any_in::<K, SIMD>(&s.r, node.base, h.tris, s.ignore, s.r.tmax))
         {
             s.stack.clear();
             return Some(true);
@@ -411,7 +424,8 @@ impl Bvh {
 
     /// The nearest hit in `(0, tmax)` among the `active` lanes of `b`, lowest lane on ties:
     /// `(lane, u, v)`, with `tmax` lowered to its parameter. With `SIMD`, eight at a time by
-    /// [`intersect8_avx2`] (the same bits as the scalar test).
+    /// [`intersect8_avx2`] (the same bits as the scalar test), which reads the projection axis
+    /// from the ray; `KZ` is the axis of the scalar test and is not read then.
     #[inline(always)]
     fn closest_block<const KZ: usize, const SIMD: bool>(
         r: &PreparedRay,
@@ -425,13 +439,13 @@ impl Bvh {
             // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run only when
             // AVX2 and FMA were detected at run time.
             #[allow(unsafe_code)]
-            let h = unsafe { intersect8_avx2::<KZ>(r, b, active, *tmax) };
+            let h = unsafe { intersect8_avx2(r, b, active, *tmax) };
             let mut cand = h.hit | h.exact;
             while cand != 0 {
                 let j = cand.trailing_zeros();
                 cand &= cand - 1;
                 let (t, u, v) = if h.exact >> j & 1 == 1 {
-                    match intersect_k::<KZ>(r, &b.get(j as usize), *tmax) {
+                    match intersect(r, &b.get(j as usize), *tmax) {
                         Some(x) => x,
                         None => continue,
                     }
@@ -456,7 +470,8 @@ impl Bvh {
         best
     }
 
-    /// Whether any `active` lane of `b` is hit in `(0, tmax)`.
+    /// Whether any `active` lane of `b` is hit in `(0, tmax)` (`KZ` as in
+    /// [`Bvh::closest_block`]).
     #[inline(always)]
     fn any_block<const KZ: usize, const SIMD: bool>(
         r: &PreparedRay,
@@ -468,11 +483,19 @@ impl Bvh {
         if SIMD {
             // SAFETY: as in `closest_block`.
             #[allow(unsafe_code)]
-            let h = unsafe { intersect8_avx2::<KZ>(r, b, active, tmax) };
+            let h = unsafe { intersect8_avx2(r, b, active, tmax) };
             if h.hit != 0 {
                 return true;
             }
-            active = h.exact;
+            let mut exact = h.exact;
+            while exact != 0 {
+                let j = exact.trailing_zeros();
+                exact &= exact - 1;
+                if intersect(r, &b.get(j as usize), tmax).is_some() {
+                    return true;
+                }
+            }
+            return false;
         }
         while active != 0 {
             let j = active.trailing_zeros();

@@ -5,7 +5,7 @@ use super::node::*;
 use super::*;
 use crate::visibility::tri::pack;
 use crate::visibility::workloads::{icosphere, random_rays};
-use crate::visibility::NO_ID;
+use crate::visibility::{Ray, NO_ID};
 
 /// Whole traversals, AVX2 against the portable fallback (what a CPU without AVX2/FMA
 /// runs): the same answer for every ray, occlusion with and without ignored ids, closest
@@ -347,5 +347,62 @@ fn interleaved_chunks_match_one_ray_at_a_time() {
             hits > 300 && occluded > 300,
             "{hits} hits, {occluded} occluded"
         );
+    }
+}
+
+/// Rays straight through the shared vertices of a grid of unit squares: every edge function
+/// of the triangles around the vertex is exactly zero in f32, so the AVX2 triangle test hands
+/// every such lane to the scalar test (its f64 fallback), and only that fallback can find the
+/// hit. Each ray must hit at `t = 1` on every path (tree and flat, AVX2 and portable), down
+/// each of the three axes and both ways, so the fallback runs on the ray's own axis.
+#[test]
+fn rays_through_shared_vertices_hit_on_every_path() {
+    let p = |i: usize, j: usize, axis: usize| {
+        let (a, b) = (i as f64, j as f64);
+        match axis {
+            0 => DVec3::new(0.0, a, b),
+            1 => DVec3::new(b, 0.0, a),
+            _ => DVec3::new(a, b, 0.0),
+        }
+    };
+    for n in [3, 8] {
+        for axis in 0..3 {
+            let tris: Vec<[DVec3; 3]> = (0..n * n)
+                .flat_map(|k| {
+                    let (i, j) = (k % n, k / n);
+                    let q = |di, dj| p(i + di, j + dj, axis);
+                    [[q(0, 0), q(1, 0), q(1, 1)], [q(0, 0), q(1, 1), q(0, 1)]]
+                })
+                .collect();
+            let ids: Vec<u32> = (0..tris.len() as u32).collect();
+            let bvh = Bvh::build(&tris, &ids);
+            assert_eq!(bvh.flat.is_some(), n == 3, "small grids take the flat path");
+            let mut portable = bvh.clone();
+            portable.simd = false;
+            let mut rays = Vec::new();
+            for k in 0..(n + 1) * (n + 1) {
+                let v = p(k % (n + 1), k / (n + 1), axis);
+                for side in [1.0, -1.0] {
+                    let e = DVec3::from_array(std::array::from_fn(|c| (c == axis) as u8 as f64));
+                    rays.push(Ray {
+                        origin: (v + e * side).as_vec3(),
+                        dir: (-e * side).as_vec3(),
+                        tmax: f32::INFINITY,
+                    });
+                }
+            }
+            let m = rays.len();
+            for b in [&bvh, &portable] {
+                let mut occ = vec![false; m];
+                b.occluded_chunk(&rays, &vec![[NO_ID; 2]; m], &mut occ);
+                assert!(occ.iter().all(|&o| o), "n {n} axis {axis} simd {}", b.simd);
+                let mut hits = vec![None; m];
+                b.closest_chunk(&rays, &vec![NO_ID; m], &mut hits);
+                for (k, h) in hits.iter().enumerate() {
+                    let t = h.map(|h| h.t);
+                    assert_eq!(t, Some(1.0), "ray {k}, n {n} axis {axis} simd {}", b.simd);
+                }
+            }
+        }
     }
 }
