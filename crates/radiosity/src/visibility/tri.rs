@@ -16,7 +16,7 @@
 //! [`TriBlock`] at once; lanes with an exactly zero f32 edge function are handed back to the
 //! scalar test (its f64 fallback), so every answer is the scalar one to the bit.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 /// A ray prepared for the triangle test and the node test.
 #[derive(Clone, Copy, Debug)]
@@ -45,20 +45,17 @@ impl PreparedRay {
         } else {
             2
         };
-        let kx = (kz + 1) % 3;
-        let ky = (kz + 2) % 3;
-        let inv = d.map(|c| {
-            let c = if c.abs() < 1e-20 {
-                1e-20f32.copysign(c)
-            } else {
-                c
-            };
-            1.0 / c
-        });
+        let (kx, ky) = ([1, 2, 0][kz], [2, 0, 1][kz]);
+        // Two 4-lane divisions instead of six scalar ones, the same bits (each lane is one
+        // correctly rounded division); icosphere closest hit +1.6%, within noise.
+        let dv = Vec3A::from(dir);
+        let tiny = dv.abs().cmplt(Vec3A::splat(1e-20));
+        let inv = Vec3A::ONE / Vec3A::select(tiny, Vec3A::splat(1e-20).copysign(dv), dv);
+        let s = Vec3A::new(d[kx], d[ky], 1.0) / Vec3A::splat(d[kz]);
         PreparedRay {
             o: origin.to_array(),
-            inv,
-            s: [d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]],
+            inv: inv.to_array(),
+            s: s.to_array(),
             kz,
             tmax,
         }
