@@ -281,16 +281,32 @@ impl Bvh {
             self.prefetch_block(s.cur);
             return false;
         }
+        // As (entry distance bits << 32 | node index): distances are >= +0 and not NaN, so
+        // the u64 order is the distance order (ties to the lower node index).
+        let key = |i: usize| ((h.tn[i].to_bits() as u64) << 32) | node.child[i] as u64;
+        let rest = inner & inner.wrapping_sub(1);
+        if inner != 0 && rest & (rest - 1) == 0 {
+            // Two children (the common case of several): one comparison.
+            let (a, b) = (
+                key(inner.trailing_zeros() as usize),
+                key(rest.trailing_zeros() as usize),
+            );
+            let (near, far) = if a < b { (a, b) } else { (b, a) };
+            self.prefetch(far as u32);
+            s.stack.push(far);
+            s.cur = near as u32;
+            self.prefetch(s.cur);
+            self.prefetch_block(s.cur);
+            return false;
+        }
         if inner != 0 {
-            // As (entry distance bits << 32 | node index), sorted descending (insertion
-            // sort of 2-8 keys): distances are >= +0 and not NaN, so the u64 order is the
-            // distance order.
+            // Three to eight: sorted descending by insertion.
             let mut keys = [0u64; 8];
             let mut k = 0usize;
             while inner != 0 {
                 let i = inner.trailing_zeros() as usize;
                 inner &= inner - 1;
-                let x = ((h.tn[i].to_bits() as u64) << 32) | node.child[i] as u64;
+                let x = key(i);
                 let mut b = k;
                 while b > 0 && keys[b - 1] < x {
                     keys[b] = keys[b - 1];
