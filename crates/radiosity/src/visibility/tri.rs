@@ -127,6 +127,25 @@ pub(crate) fn intersect_k<const KZ: usize>(
     }
 }
 
+/// `KZ` for [`intersect8_avx2`] (and [`intersect_axis`]): the projection axis read from the
+/// ray at run time.
+pub(crate) const AXIS_FROM_RAY: usize = 3;
+
+/// [`intersect_k`] on axis `KZ`, or dispatching on the ray's axis for [`AXIS_FROM_RAY`].
+#[inline(always)]
+pub(crate) fn intersect_axis<const KZ: usize>(
+    r: &PreparedRay,
+    v: &[f32; 9],
+    tmax: f32,
+) -> Option<TriHit> {
+    match KZ {
+        0 => intersect_k::<0>(r, v, tmax),
+        1 => intersect_k::<1>(r, v, tmax),
+        2 => intersect_k::<2>(r, v, tmax),
+        _ => intersect(r, v, tmax),
+    }
+}
+
 /// [`intersect_k`] dispatching on the ray's projection axis (for the brute-force reference and
 /// one-off tests).
 #[inline]
@@ -182,17 +201,24 @@ pub(crate) struct Hits8 {
 
 /// [`intersect_k`] on the eight triangles of `b` at once (the lanes in `active`), in AVX2 with
 /// the same operations in the same order, so every lane that [`Hits8::hit`] reports carries the
-/// scalar test's bits. FMA is never used here: the scalar test rounds each product. The
-/// projection axis is read from the ray and picks the rows loaded (addresses, not code): no
-/// dispatch on the axis before the call, which the branch predictor cannot learn for scattered
-/// rays (icosphere, paired medians of 8 runs: any hit +7-12%, closest hit +1-5% against a test
-/// compiled per axis).
+/// scalar test's bits. FMA is never used here: the scalar test rounds each product.
+///
+/// `KZ` is the projection axis, or [`AXIS_FROM_RAY`]: then the axis is read from the ray and
+/// picks the rows loaded (addresses, not code), so no dispatch on the axis precedes the call.
+/// The tree's per-node calls take that (the branch predictor cannot learn the axis of
+/// scattered rays; icosphere, paired medians of 8 runs: any hit +7-12%, closest hit +1-5%
+/// against a test compiled per axis); the flat path, one dispatch a ray, compiles per axis.
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2,fma")]
-pub(crate) fn intersect8_avx2(r: &PreparedRay, b: &TriBlock, active: u32, tmax: f32) -> Hits8 {
+pub(crate) fn intersect8_avx2<const KZ: usize>(
+    r: &PreparedRay,
+    b: &TriBlock,
+    active: u32,
+    tmax: f32,
+) -> Hits8 {
     use std::arch::x86_64::*;
-    let kz = r.kz.min(2);
+    let kz = if KZ < 3 { KZ } else { r.kz.min(2) };
     let kx = if kz == 2 { 0 } else { kz + 1 };
     let ky = if kx == 2 { 0 } else { kx + 1 };
     // SAFETY: `TriBlock` is 32-byte aligned and each row is 8 f32s (32 bytes).
@@ -378,7 +404,7 @@ mod tests {
             let active = (rng.next_u64() & 0xff) as u32 | 1;
             // SAFETY: AVX2 and FMA were detected above.
             #[allow(unsafe_code)]
-            let h = unsafe { intersect8_avx2(&r, &b, active, tmax) };
+            let h = unsafe { intersect8_avx2::<AXIS_FROM_RAY>(&r, &b, active, tmax) };
             assert_eq!(h.hit & h.exact, 0);
             assert_eq!((h.hit | h.exact) & !active, 0);
             for j in 0..8 {

@@ -65,7 +65,7 @@
 
 #[cfg(target_arch = "x86_64")]
 use super::tri::intersect8_avx2;
-use super::tri::{intersect, intersect_k, PreparedRay, TriBlock};
+use super::tri::{intersect_axis, PreparedRay, TriBlock, AXIS_FROM_RAY};
 use glam::DVec3;
 
 mod build;
@@ -78,13 +78,13 @@ use node::{node_test_avx2, NodeRay};
 
 /// `by_axis!(kz, K => expr)`: `expr` with the const `K` set to the ray's projection axis `kz`
 /// (0, 1 or 2), so the scalar triangle tests are compiled once per axis.
-/// `by_axis!(SIMD, kz, K => expr)`: the same when `!SIMD`; with `SIMD`, `expr` once with `K = 0`
-/// and no dispatch (the AVX2 triangle test reads the axis from the ray; only its rare exact
-/// fallback dispatches).
+/// `by_axis!(SIMD, kz, K => expr)`: the same when `!SIMD`; with `SIMD`, `expr` once with
+/// `K = AXIS_FROM_RAY` and no dispatch (the AVX2 triangle test reads the axis from the ray;
+/// only its rare exact fallback dispatches).
 macro_rules! by_axis {
     ($simd:ident, $kz:expr, $k:ident => $e:expr) => {
         if $simd {
-            const $k: usize = 0;
+            const $k: usize = AXIS_FROM_RAY;
             $e
         } else {
             by_axis!($kz, $k => $e)
@@ -192,7 +192,7 @@ impl Bvh {
     #[inline(always)]
     fn occluded_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: [u32; 2]) -> bool {
         match &self.flat {
-            Some(f) => by_axis!(SIMD, r.kz, K => self.flat_any::<K, SIMD>(f, r, ignore)),
+            Some(f) => by_axis!(r.kz, K => self.flat_any::<K, SIMD>(f, r, ignore)),
             None if self.nodes.is_empty() => false,
             None => self.walk::<AnyState, SIMD>(r, ignore),
         }
@@ -202,7 +202,7 @@ impl Bvh {
     #[inline(always)]
     fn closest_inline<const SIMD: bool>(&self, r: &PreparedRay, ignore: u32) -> Option<LeafHit> {
         match &self.flat {
-            Some(f) => by_axis!(SIMD, r.kz, K => self.flat_closest::<K, SIMD>(f, r, ignore)),
+            Some(f) => by_axis!(r.kz, K => self.flat_closest::<K, SIMD>(f, r, ignore)),
             None if self.nodes.is_empty() => None,
             None => self.walk::<ClosestState, SIMD>(r, ignore),
         }
@@ -440,8 +440,8 @@ impl Bvh {
 
     /// The nearest hit in `(0, tmax)` among the `active` lanes of `b`, lowest lane on ties:
     /// `(lane, u, v)`, with `tmax` lowered to its parameter. With `SIMD`, eight at a time by
-    /// [`intersect8_avx2`] (the same bits as the scalar test), which reads the projection axis
-    /// from the ray; `KZ` is the axis of the scalar test and is not read then.
+    /// [`intersect8_avx2`] (the same bits as the scalar test). `KZ`: the projection axis, or
+    /// `AXIS_FROM_RAY` (read from the ray; what the tree's SIMD calls pass, see `by_axis!`).
     #[inline(always)]
     fn closest_block<const KZ: usize, const SIMD: bool>(
         r: &PreparedRay,
@@ -455,13 +455,13 @@ impl Bvh {
             // SAFETY: `SIMD` is true only inside the `avx2,fma` wrappers, which run only when
             // AVX2 and FMA were detected at run time.
             #[allow(unsafe_code)]
-            let h = unsafe { intersect8_avx2(r, b, active, *tmax) };
+            let h = unsafe { intersect8_avx2::<KZ>(r, b, active, *tmax) };
             let mut cand = h.hit | h.exact;
             while cand != 0 {
                 let j = cand.trailing_zeros();
                 cand &= cand - 1;
                 let (t, u, v) = if h.exact >> j & 1 == 1 {
-                    match intersect(r, &b.get(j as usize), *tmax) {
+                    match intersect_axis::<KZ>(r, &b.get(j as usize), *tmax) {
                         Some(x) => x,
                         None => continue,
                     }
@@ -478,7 +478,7 @@ impl Bvh {
         while active != 0 {
             let j = active.trailing_zeros();
             active &= active - 1;
-            if let Some((t, u, v)) = intersect_k::<KZ>(r, &b.get(j as usize), *tmax) {
+            if let Some((t, u, v)) = intersect_axis::<KZ>(r, &b.get(j as usize), *tmax) {
                 *tmax = t;
                 best = Some((j, u, v));
             }
@@ -499,24 +499,16 @@ impl Bvh {
         if SIMD {
             // SAFETY: as in `closest_block`.
             #[allow(unsafe_code)]
-            let h = unsafe { intersect8_avx2(r, b, active, tmax) };
+            let h = unsafe { intersect8_avx2::<KZ>(r, b, active, tmax) };
             if h.hit != 0 {
                 return true;
             }
-            let mut exact = h.exact;
-            while exact != 0 {
-                let j = exact.trailing_zeros();
-                exact &= exact - 1;
-                if intersect(r, &b.get(j as usize), tmax).is_some() {
-                    return true;
-                }
-            }
-            return false;
+            active = h.exact;
         }
         while active != 0 {
             let j = active.trailing_zeros();
             active &= active - 1;
-            if intersect_k::<KZ>(r, &b.get(j as usize), tmax).is_some() {
+            if intersect_axis::<KZ>(r, &b.get(j as usize), tmax).is_some() {
                 return true;
             }
         }
