@@ -23,8 +23,9 @@
 //!   722 -> 638, 5.7 -> 5.9-6.5.
 //! - Closest hit (`closest_step`, one node per call): near-to-far. The node test also returns the 8 entry
 //!   distances; the hit leaf triangles are tested at once, then the hit internal children
-//!   (those entered beyond a hit just found dropped) are visited: one child directly, several
-//!   sorted on (distance, node) keys packed in a u64, the nearest next and the others pushed
+//!   (those entered beyond a hit just found dropped) are visited: one child directly, two by
+//!   one comparison, more sorted on (distance, node) keys packed in a u64 (the same order as
+//!   the two-child comparison), the nearest next and the others pushed
 //!   far first, each culled on pop when a later hit lies in front of it. No id loads when
 //!   nothing is ignored (in the any-hit loop too). Any hit (`any_step`): leaves first, then
 //!   the internal children in slot order.
@@ -39,11 +40,12 @@
 //!   a sending element, a camera) are traced one at a time instead: the branch predictor
 //!   learns their common walk, which interleaving hides (Monte Carlo rays in the generated
 //!   interior: 3.6-3.7 against 4.5 Mrays/s). Any hit gains either way. What it bought is in
-//!   BENCHMARKS.md ("Interleaved rays").
-//! - Triangle test: watertight (see `tri.rs`) on the ray's dominant axis: the AVX2 test reads
-//!   the axis from the ray and picks the rows it loads (no dispatch; against a test compiled
-//!   per axis, icosphere any hit +7-12%, closest +1-5%), the scalar test is compiled per axis
-//!   (one dispatch per node's blocks; a traversal compiled per axis measured no faster). Each
+//!   BENCHMARKS.md ("Interleaved rays", "Fewer branches a node").
+//! - Triangle test: watertight (see `tri.rs`) on the ray's dominant axis. In the tree the AVX2
+//!   test reads the axis from the ray and picks the rows it loads (no dispatch per node;
+//!   against a test compiled per axis, icosphere any hit +7-12%, closest +1-5%); the flat path
+//!   and the scalar test are compiled per axis (one dispatch a ray, or per node's blocks; a
+//!   traversal compiled per axis measured no faster). Each
 //!   node's leaf triangles are stored in whole blocks of eight (structure of arrays, 1.25x the
 //!   lanes of triangles on an icosphere), and a node's hit leaves are tested eight at a time in
 //!   AVX2 (`intersect8_avx2`, bit for bit the scalar test). On one thread, 1M rays: Cornell
