@@ -405,6 +405,19 @@ mod tests {
             // SAFETY: AVX2 and FMA were detected above.
             #[allow(unsafe_code)]
             let h = unsafe { intersect8_avx2::<AXIS_FROM_RAY>(&r, &b, active, tmax) };
+            // The per-axis instantiations (the flat path's) give the same lanes and bits.
+            // SAFETY: AVX2 and FMA were detected above.
+            #[allow(unsafe_code)]
+            let per_axis = match r.kz {
+                0 => unsafe { intersect8_avx2::<0>(&r, &b, active, tmax) },
+                1 => unsafe { intersect8_avx2::<1>(&r, &b, active, tmax) },
+                _ => unsafe { intersect8_avx2::<2>(&r, &b, active, tmax) },
+            };
+            assert_eq!((h.hit, h.exact), (per_axis.hit, per_axis.exact));
+            for j in (0..8).filter(|&j| h.hit >> j & 1 == 1) {
+                let bits = |x: &Hits8| (x.t[j].to_bits(), x.u[j].to_bits(), x.v[j].to_bits());
+                assert_eq!(bits(&h), bits(&per_axis), "round {round} lane {j}");
+            }
             assert_eq!(h.hit & h.exact, 0);
             assert_eq!((h.hit | h.exact) & !active, 0);
             for j in 0..8 {

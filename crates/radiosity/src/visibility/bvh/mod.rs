@@ -44,8 +44,9 @@
 //! - Triangle test: watertight (see `tri.rs`) on the ray's dominant axis. In the tree the AVX2
 //!   test reads the axis from the ray and picks the rows it loads (no dispatch per node;
 //!   against a test compiled per axis, icosphere any hit +7-12%, closest +1-5%); the flat path
-//!   and the scalar test are compiled per axis (one dispatch a ray, or per node's blocks; a
-//!   traversal compiled per axis measured no faster). Each
+//!   and the scalar test are compiled per axis (one dispatch a ray, or per node's blocks; on
+//!   the AVX2 tree path the scalar fallback dispatches once per exact lane; a traversal
+//!   compiled per axis measured no faster). Each
 //!   node's leaf triangles are stored in whole blocks of eight (structure of arrays, 1.25x the
 //!   lanes of triangles on an icosphere), and a node's hit leaves are tested eight at a time in
 //!   AVX2 (`intersect8_avx2`, bit for bit the scalar test). On one thread, 1M rays: Cornell
@@ -287,7 +288,7 @@ impl Bvh {
         // the u64 order is the distance order (ties to the lower node index).
         let key = |i: usize| ((h.tn[i].to_bits() as u64) << 32) | node.child[i] as u64;
         let rest = inner & inner.wrapping_sub(1);
-        if inner != 0 && rest & (rest - 1) == 0 {
+        if rest != 0 && rest & (rest - 1) == 0 {
             // Two children (the common case of several): one comparison.
             let (a, b) = (
                 key(inner.trailing_zeros() as usize),
