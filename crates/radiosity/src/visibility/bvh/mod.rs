@@ -233,12 +233,7 @@ impl Bvh {
     /// until the ray is done.
     #[inline(always)]
     fn walk<W: Walk, const SIMD: bool>(&self, r: &PreparedRay, ignore: W::Ignore) -> W::Out {
-        let mut s = W::new(r, ignore);
-        loop {
-            if let Some(out) = s.step::<SIMD>(self) {
-                return out;
-            }
-        }
+        finish::<W, SIMD>(self, &mut W::new(r, ignore))
     }
 
     /// One node of the closest-hit traversal of `s` (near-to-far); returns whether the ray is
@@ -280,8 +275,7 @@ impl Bvh {
         if inner != 0 && inner & (inner - 1) == 0 {
             // One child: no sorting.
             s.cur = node.child[inner.trailing_zeros() as usize];
-            self.prefetch(s.cur);
-            self.prefetch_block(s.cur);
+            self.prefetch_next(s.cur);
             return false;
         }
         // As (entry distance bits << 32 | node index): distances are >= +0 and not NaN, so
@@ -298,8 +292,7 @@ impl Bvh {
             self.prefetch(far as u32);
             s.stack.push(far);
             s.cur = near as u32;
-            self.prefetch(s.cur);
-            self.prefetch_block(s.cur);
+            self.prefetch_next(s.cur);
             return false;
         }
         if inner != 0 {
@@ -323,59 +316,38 @@ impl Bvh {
                 s.stack.push(key);
             }
             s.cur = keys[k - 1] as u32;
-            self.prefetch(s.cur);
-            self.prefetch_block(s.cur);
+            self.prefetch_next(s.cur);
             return false;
         }
         while let Some(key) = s.stack.pop() {
             if f32::from_bits((key >> 32) as u32) <= s.tmax * ROBUST {
                 s.cur = key as u32;
-                self.prefetch(s.cur);
-                self.prefetch_block(s.cur);
+                self.prefetch_next(s.cur);
                 return false;
             }
         }
         true
     }
 
-    /// Asks for the first triangle block of node `idx` (five of its cache lines; a hint:
-    /// reads nothing).
+    /// Asks for node `idx`, visited next, and its first triangle block (see `prefetch_block`).
     #[inline(always)]
-    fn prefetch_block(&self, idx: u32) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let b = self.first_block[idx as usize];
-            let p = self.blocks.as_ptr().wrapping_add(b as usize).cast::<i8>();
-            for line in 0..5 {
-                // SAFETY: a prefetch hint reads nothing and cannot fault.
-                #[allow(unsafe_code)]
-                unsafe {
-                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-                    _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line));
-                }
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = (idx, &self.first_block);
+    fn prefetch_next(&self, idx: u32) {
+        self.prefetch(idx);
+        self.prefetch_block(idx);
     }
 
-    /// Asks for the four cache lines of node `idx` (a hint: reads nothing).
+    /// Asks for the first triangle block of node `idx` (five of its cache lines: the
+    /// triangles, and the ids on even blocks).
+    #[inline(always)]
+    fn prefetch_block(&self, idx: u32) {
+        let b = self.first_block[idx as usize];
+        prefetch_lines(self.blocks.as_ptr().wrapping_add(b as usize).cast(), 5);
+    }
+
+    /// Asks for the four cache lines of node `idx`.
     #[inline(always)]
     fn prefetch(&self, idx: u32) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let p = self.nodes.as_ptr().wrapping_add(idx as usize).cast::<i8>();
-            for line in 0..4 {
-                // SAFETY: a prefetch hint reads nothing and cannot fault.
-                #[allow(unsafe_code)]
-                unsafe {
-                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-                    _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line));
-                }
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = idx;
+        prefetch_lines(self.nodes.as_ptr().wrapping_add(idx as usize).cast(), 4);
     }
 
     /// One node of the any-hit traversal of `s`: the hit leaf triangles first, then the hit
@@ -414,8 +386,7 @@ impl Bvh {
                 None => return Some(false),
             }
         }
-        self.prefetch(s.cur);
-        self.prefetch_block(s.cur);
+        self.prefetch_next(s.cur);
         None
     }
 
@@ -670,6 +641,23 @@ fn node_blocks(base: u32, mut tris: u32) -> impl Iterator<Item = (usize, u32)> {
         tris &= !(0xffu32 << (8 * c));
         Some(((base / 8 + c) as usize, lanes))
     })
+}
+
+/// Asks for `lines` cache lines from `p` on (a hint: reads nothing, cannot fault, so `p` may
+/// point anywhere).
+#[inline(always)]
+fn prefetch_lines(p: *const i8, lines: usize) {
+    #[cfg(target_arch = "x86_64")]
+    for line in 0..lines {
+        // SAFETY: a prefetch hint reads nothing and cannot fault.
+        #[allow(unsafe_code)]
+        unsafe {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line));
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (p, lines);
 }
 
 /// [`Bvh::ignored8`] in AVX2.
