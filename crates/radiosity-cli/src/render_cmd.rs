@@ -203,6 +203,12 @@ fn stats_json(run: &Run, timings: &Timings, extra: serde_json::Value) -> serde_j
         obj.insert("batches".into(), mc.batches.into());
         obj.insert("sampler".into(), mc.sampler.into());
     }
+    if let (Some(obj), Some(h)) = (v.as_object_mut(), &s.hierarchy) {
+        obj.insert(
+            "hierarchy".into(),
+            serde_json::to_value(h).unwrap_or_default(),
+        );
+    }
     if let (Some(obj), serde_json::Value::Object(more)) = (v.as_object_mut(), extra) {
         obj.extend(more);
     }
@@ -215,8 +221,16 @@ fn write_json(path: &std::path::Path, v: &serde_json::Value) -> Result<()> {
 
 fn summary(run: &Run, what: &str, timings: &Timings) {
     let s = &run.solved;
-    let how = match &s.monte_carlo {
-        Some(mc) => format!(
+    let how = match (&s.monte_carlo, &s.hierarchy) {
+        (_, Some(h)) => format!(
+            "hierarchical {} passes, {} links ({:.1} MB), {} sweeps, RMS change {:.2}%",
+            h.passes,
+            h.links,
+            h.link_bytes as f64 / 1e6,
+            h.sweeps,
+            100.0 * s.solution.residual
+        ),
+        (Some(mc), _) => format!(
             "{} {} batches, {} rays ({:.1} Mrays/s, sampler {}), estimated error {:.2}%",
             s.solution.solver,
             mc.batches,
@@ -225,7 +239,7 @@ fn summary(run: &Run, what: &str, timings: &Timings) {
             mc.sampler,
             100.0 * mc.estimated_relative_error
         ),
-        None => format!(
+        (None, None) => format!(
             "{} form factors, {} {} steps (residual {:.1e})",
             s.method, s.solution.solver, s.solution.iterations, s.solution.residual
         ),

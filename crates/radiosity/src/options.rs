@@ -153,10 +153,12 @@ impl SolveRequest {
         if let Some(t) = self.tolerance {
             o.solve.tolerance = t;
             o.monte_carlo.tolerance = t;
+            o.hierarchical.tolerance = t;
         }
         o.monte_carlo.rays = self.rays;
         o.monte_carlo.sampler = Sampler::from_name(&self.sampler)?;
         o.monte_carlo.seed = self.seed;
+        o.hierarchical.seed = self.seed;
         if self.rays.is_some() && !o.solver.is_monte_carlo() && !o.auto_solver {
             return Err(Error::InvalidArgument(format!(
                 "--rays is the ray budget of the Monte Carlo solvers, not of {}; use \
@@ -177,6 +179,7 @@ impl SolveRequest {
             }
             o.settings.exact.rays_per_side = r;
             o.settings.adaptive.rays_per_side = r;
+            o.hierarchical.rays = r * r;
         }
         o.settings.exact.seed = self.seed;
         o.settings.adaptive.seed = self.seed;

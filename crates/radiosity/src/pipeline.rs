@@ -11,6 +11,7 @@ use crate::ids::ElementId;
 use crate::mesh::{Mesh, MeshParams};
 use crate::progress::Progress;
 use crate::scene::Scene;
+use crate::solve::hierarchical::{self, HierarchicalParams, HierarchyStats};
 use crate::solve::mc_gathering::McGathering;
 use crate::solve::mc_shooting::McShooting;
 use crate::solve::monte_carlo::MonteCarloParams;
@@ -89,6 +90,19 @@ impl Quality {
         }
     }
 
+    /// Area-weighted RMS change between two refinement passes at which the hierarchical solver
+    /// stops. A change, not an error: with the threshold shrinking 4x a pass, the change
+    /// understates the error left (Cornell box, 10,000 elements, against exact factors with
+    /// Gauss-Seidel, the blocks aside, whose reference also counts exposure: a change of 0.45%
+    /// left objects up to 2.0% off, 0.19% up to 0.9%, 0.08% up to 0.4%).
+    pub fn hierarchical_tolerance(self) -> f64 {
+        match self {
+            Quality::Preview => 0.01,
+            Quality::Default => 0.003,
+            Quality::High => 0.001,
+        }
+    }
+
     /// Visibility samples per element side of the preset.
     pub fn rays_per_side(self) -> usize {
         match self {
@@ -114,6 +128,8 @@ pub struct SolveOptions {
     pub solve: SolveParams,
     /// Parameters of the Monte Carlo solvers (`mc-shooting`, `mc-gathering`).
     pub monte_carlo: MonteCarloParams,
+    /// Parameters of the hierarchical solver.
+    pub hierarchical: HierarchicalParams,
     /// Choose solver and method from the mesh size ([`auto_choice`]) instead of `solver` and
     /// `method`.
     pub auto_solver: bool,
@@ -133,9 +149,10 @@ pub struct SolveOptions {
 impl SolveOptions {
     /// Whether the form-factor matrix is stored ([`SolveOptions::store_matrix`], or by default
     /// unless Southwell shoots with hemicube rows).
-    /// The Monte Carlo solvers store nothing.
+    /// The Monte Carlo and hierarchical solvers store no matrix.
     pub fn stores_matrix(&self) -> bool {
         !self.solver.is_monte_carlo()
+            && self.solver != SolverKind::Hierarchical
             && self
                 .store_matrix
                 .unwrap_or(!(self.solver == SolverKind::Southwell && self.method == "hemicube"))
@@ -157,6 +174,11 @@ impl SolveOptions {
             monte_carlo: MonteCarloParams {
                 tolerance: q.mc_tolerance(),
                 ..MonteCarloParams::default()
+            },
+            hierarchical: HierarchicalParams {
+                tolerance: q.hierarchical_tolerance(),
+                rays: q.rays_per_side() * q.rays_per_side(),
+                ..HierarchicalParams::default()
             },
             auto_solver: false,
             store_matrix: None,
@@ -196,6 +218,8 @@ pub struct Solved {
     pub shadow_rays: u64,
     /// Monte Carlo statistics (for `mc-shooting`, `mc-gathering`).
     pub monte_carlo: Option<McStats>,
+    /// Hierarchy statistics (for `hierarchical`).
+    pub hierarchy: Option<HierarchyStats>,
     /// Whether the matrix was stored.
     pub stored_matrix: bool,
     /// The form-factor method used (`"none"` for Monte Carlo).
@@ -240,7 +264,8 @@ pub struct McStats {
 pub fn solve_scene(scene: &Scene, opts: &SolveOptions, progress: &dyn Progress) -> Result<Solved> {
     let est = crate::mesh::estimate(scene, opts.mesh)?;
     let matrix_bytes = form_factor::FormFactorMatrix::bytes_for(est.elements);
-    let chosen = opts.auto_solver && auto_choice(est.elements).0.is_monte_carlo();
+    let chosen = opts.auto_solver
+        && auto_choice(est.elements, scene.surfaces.len()).0 != SolverKind::GaussSeidel;
     if opts.stores_matrix() && !chosen && matrix_bytes > opts.matrix_limit_bytes {
         return Err(Error::TooLarge {
             what: format!("the form-factor matrix of {} elements", est.elements),
@@ -263,12 +288,22 @@ pub fn solve_scene(scene: &Scene, opts: &SolveOptions, progress: &dyn Progress) 
 /// method and Gauss-Seidel take about 3 s here and grow as `n^2`; Monte Carlo grows as `n`.
 pub const AUTO_EXACT_MAX_ELEMENTS: usize = 6_000;
 
-/// The solver and form-factor method `--solver auto` takes for a mesh of `n` elements: exact
-/// form factors with Gauss-Seidel up to [`AUTO_EXACT_MAX_ELEMENTS`], Monte Carlo gathering
-/// beyond.
-pub fn auto_choice(n: usize) -> (SolverKind, &'static str) {
+/// Fewest input surfaces for which [`auto_choice`] takes the hierarchical solver on a large
+/// mesh: Monte Carlo's ray budget follows the element count (every surface at least one
+/// element), the hierarchy's links follow the light (RenderPark's classroom, 11,652 surfaces:
+/// Monte Carlo gave no image in 600 s, hierarchical converges in about 2 s).
+pub const AUTO_HIERARCHICAL_MIN_SURFACES: usize = 1_000;
+
+/// The solver and form-factor method `--solver auto` takes for a mesh of `n` elements over
+/// `surfaces` input surfaces: exact form factors with Gauss-Seidel up to
+/// [`AUTO_EXACT_MAX_ELEMENTS`]; beyond, hierarchical radiosity for scenes of at least
+/// [`AUTO_HIERARCHICAL_MIN_SURFACES`] surfaces, Monte Carlo gathering for the others (a few
+/// large surfaces finely meshed, where its per-element estimate is cheap and unbiased).
+pub fn auto_choice(n: usize, surfaces: usize) -> (SolverKind, &'static str) {
     if n <= AUTO_EXACT_MAX_ELEMENTS {
         (SolverKind::GaussSeidel, "exact")
+    } else if surfaces >= AUTO_HIERARCHICAL_MIN_SURFACES {
+        (SolverKind::Hierarchical, "none")
     } else {
         (SolverKind::McGathering, "none")
     }
@@ -279,7 +314,7 @@ pub fn auto_choice(n: usize) -> (SolverKind, &'static str) {
 pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> Result<Solved> {
     let mut chosen = opts.clone();
     if opts.auto_solver {
-        let (solver, method) = auto_choice(mesh.len());
+        let (solver, method) = auto_choice(mesh.len(), mesh.surface_elements.len());
         chosen.solver = solver;
         if method != "none" {
             chosen.method = method.into();
@@ -290,6 +325,24 @@ pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> R
     let t = Instant::now();
     let occ = Occluders::from_mesh(&mesh);
     timings.bvh = t.elapsed().as_secs_f64();
+    if opts.solver == SolverKind::Hierarchical {
+        let t = Instant::now();
+        let h = hierarchical::solve(&mesh, &occ, &opts.hierarchical, progress)?;
+        timings.solve = t.elapsed().as_secs_f64();
+        return Ok(Solved {
+            shadow_rays: h.shadow_rays,
+            monte_carlo: None,
+            hierarchy: Some(h.stats),
+            solution: h.solution,
+            timings,
+            stored_matrix: false,
+            method: "none".into(),
+            auto: opts.auto_solver,
+            indirect: opts.indirect.then_some(h.indirect),
+            areas: mesh.area.clone(),
+            mesh,
+        });
+    }
 
     let mc = opts.solver.is_monte_carlo();
     let rho = mesh.rho();
@@ -321,6 +374,7 @@ pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> R
         return Ok(Solved {
             shadow_rays: stats.rays,
             monte_carlo: Some(stats),
+            hierarchy: None,
             mesh,
             solution: solution.0,
             timings,
@@ -378,6 +432,7 @@ pub fn solve_mesh(mesh: Mesh, opts: &SolveOptions, progress: &dyn Progress) -> R
         timings,
         shadow_rays,
         monte_carlo: None,
+        hierarchy: None,
         method: opts.method.clone(),
         auto: opts.auto_solver,
         stored_matrix: store,
@@ -550,6 +605,16 @@ mod tests {
         let e = Quality::from_name("ultra").unwrap_err().to_string();
         assert!(e.contains("preview, default, high"));
         assert!(Quality::Preview.spp() < Quality::High.spp());
+    }
+
+    #[test]
+    fn auto_takes_the_hierarchy_for_many_surfaces_and_monte_carlo_for_few() {
+        assert_eq!(auto_choice(6_000, 50_000).0, SolverKind::GaussSeidel);
+        assert_eq!(auto_choice(6_001, 50).0, SolverKind::McGathering);
+        assert_eq!(
+            auto_choice(6_001, AUTO_HIERARCHICAL_MIN_SURFACES).0,
+            SolverKind::Hierarchical
+        );
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! Monte Carlo radiosity (`mc-shooting`, `mc-gathering`) against physics and the deterministic
 //! solvers: the furnace, agreement with the direct solver within the reported error, energy
-//! balance, thread-count invariance, and the coverage of the error estimate.
+//! balance, thread-count invariance, and the coverage of the error estimate; and hemicube,
+//! Monte Carlo and hierarchical results of one scene against exact factors.
 
 use glam::DVec3;
 use radiosity::mesh::MeshParams;
@@ -240,5 +241,43 @@ fn shooting_gathering_and_exact_agree_on_the_cornell_box() {
                 );
             }
         }
+    }
+}
+
+/// Four ways to the same answer on the coloured box (one emitting face, six reflectances, no
+/// occluders, so exact factors are exact): exact factors with LU (the reference), hemicube
+/// factors with Gauss-Seidel, Monte Carlo gathering, and the hierarchical solver, per object
+/// and channel. Measured worst: hemicube 0.10%, gathering 0.044%, hierarchical 1.3% (its
+/// point kernels and cluster harmonics; see `solve::hierarchical`).
+#[test]
+fn hemicube_monte_carlo_and_hierarchical_agree_with_exact_factors() {
+    let scene = coloured_box();
+    let mesh = MeshParams::Elements(800);
+    let want = reference(&scene, mesh).object_radiosity();
+    let mut hemicube = SolveOptions::for_quality(pipeline::Quality::Default);
+    hemicube.mesh = mesh;
+    hemicube.method = "hemicube".into();
+    hemicube.settings.hemicube.res = 256;
+    let mut hierarchical = SolveOptions::for_quality(pipeline::Quality::Default);
+    hierarchical.mesh = mesh;
+    hierarchical.solver = SolverKind::Hierarchical;
+    let runs = [
+        ("hemicube", hemicube, 0.01),
+        (
+            "mc-gathering",
+            mc_options(SolverKind::McGathering, mesh, 4_000_000, 3),
+            0.01,
+        ),
+        ("hierarchical", hierarchical, 0.025),
+    ];
+    for (name, o, tol) in runs {
+        let s = solve(&scene, &o);
+        let mut worst: f64 = 0.0;
+        for (o, w) in s.object_radiosity().iter().zip(&want) {
+            for c in 0..3 {
+                worst = worst.max((o.radiosity[c] - w.radiosity[c]).abs() / w.radiosity[c]);
+            }
+        }
+        assert!(worst < tol, "{name}: worst object channel off by {worst}");
     }
 }

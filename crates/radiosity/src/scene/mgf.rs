@@ -463,18 +463,35 @@ impl<'r> Reader<'r> {
                 "c" => self.colors.select(args, "colour", s)?,
                 "cxy" => {
                     let [x, y] = numbers::<2>(args, s, "cxy")?;
-                    // The MGF parser's rule (x, y >= 0, x + y <= 1), except y = 0: no finite
-                    // colour of unit luminance has it.
-                    if !(x >= 0.0 && y > 0.0 && x + y <= 1.0) {
+                    // The MGF parser's rule (x, y >= 0, x + y <= 1). y = 0 (which the MGF
+                    // parser and RenderPark accept) has no finite colour of unit luminance:
+                    // read as neutral, with a warning.
+                    if !(x >= 0.0 && y >= 0.0 && x + y <= 1.0) {
                         return Err(err(
                             s,
-                            format!("cxy {x} {y}: need x >= 0, y > 0 and x + y <= 1"),
+                            format!("cxy {x} {y}: need x >= 0, y >= 0 and x + y <= 1"),
                         ));
                     }
+                    let (x, y) = if y > 0.0 {
+                        (x, y)
+                    } else {
+                        self.scene.warnings.push(format!(
+                            "{}:{}: cxy {x} 0 has no luminance; read as neutral (x = y = 1/3)",
+                            s.file, s.line
+                        ));
+                        (1.0 / 3.0, 1.0 / 3.0)
+                    };
                     *self.colors.get_mut() = Color(DVec3::new(x / y, 1.0, (1.0 - x - y) / y));
                 }
                 "cspec" => {
-                    let c = cspec(args, s)?;
+                    let (c, clipped) = cspec(args, s)?;
+                    if clipped > 0 {
+                        self.scene.warnings.push(format!(
+                            "{}:{}: cspec: {clipped} negative spectral value(s) clipped to 0 \
+                             (as RenderPark reads them)",
+                            s.file, s.line
+                        ));
+                    }
                     *self.colors.get_mut() = c;
                 }
                 "cct" => {
@@ -1244,7 +1261,9 @@ fn normalise(xyz: DVec3) -> Option<Color> {
     (xyz.y > 0.0 && xyz.is_finite() && xyz.min_element() >= 0.0).then(|| Color(xyz / xyz.y))
 }
 
-fn cspec(args: &[String], s: &Stmt) -> Result<Color> {
+/// The colour of a `cspec` and how many negative samples were clipped to 0 (measured spectra
+/// such as Glassner's illuminants carry small negative noise).
+fn cspec(args: &[String], s: &Stmt) -> Result<(Color, usize)> {
     if args.len() < 3 {
         return Err(err(s, "cspec needs: l_min l_max v1 v2 ..."));
     }
@@ -1253,13 +1272,12 @@ fn cspec(args: &[String], s: &Stmt) -> Result<Color> {
     if !(hi > lo && lo >= 0.0) {
         return Err(err(s, "cspec: need 0 <= l_min < l_max"));
     }
-    let values: Vec<f64> = args[2..]
+    let mut values: Vec<f64> = args[2..]
         .iter()
         .map(|a| number(a, s, "cspec"))
         .collect::<Result<_>>()?;
-    if values.iter().any(|v| *v < 0.0) {
-        return Err(err(s, "cspec: negative spectral value"));
-    }
+    let clipped = values.iter().filter(|v| **v < 0.0).count();
+    values.iter_mut().for_each(|v| *v = v.max(0.0));
     let m = values.len();
     let at = |l: f64| {
         if l < lo || l > hi {
@@ -1274,6 +1292,7 @@ fn cspec(args: &[String], s: &Stmt) -> Result<Color> {
         values[i] * (1.0 - f) + values[i + 1] * f
     };
     normalise(spectrum_xyz(380.0, 780.0, 401, at))
+        .map(|c| (c, clipped))
         .ok_or_else(|| err(s, "cspec: the spectrum has no visible light"))
 }
 
@@ -1598,7 +1617,7 @@ mod tests {
             ("o a\n", 0, "unbalanced 'o'"),
             ("m nosuch\n", 1, "undefined material"),
             ("c\ncxy 0.8 0.5\n", 2, "x + y <= 1"),
-            ("c\ncxy 0.3 0\n", 2, "y > 0"),
+            ("c\ncxy 0.3 -0.1\n", 2, "y >= 0"),
             ("i missing.mgf\n", 1, "cannot read include"),
             ("v a =\n p 0 0 0\nsph a 0\n", 3, "zero radius"),
             ("xf -a 1000000 -a 1000000\nxf\n", 1, "too large"),
@@ -1648,5 +1667,43 @@ mod tests {
             s.warnings
         );
         assert!(!s.warnings.iter().any(|w| w.contains("two-sided")));
+    }
+
+    #[test]
+    fn negative_cspec_samples_are_clipped_with_a_warning() {
+        // A spectrum with a negative sample at its red end reads as the same spectrum with 0
+        // there (RenderPark's reading), and says so.
+        let scene = |v: &str| {
+            read(&format!(
+                "{SQUARE}m g =\n sides 1\n c\n  cspec 400 700 0.5 0.5 0.5 {v}\n rd 0.5\nf a b c d\n"
+            ))
+            .unwrap()
+        };
+        let clipped = scene("-0.01");
+        let zero = scene("0");
+        assert!(
+            clipped
+                .warnings
+                .iter()
+                .any(|w| w.contains("1 negative spectral value")),
+            "{:?}",
+            clipped.warnings
+        );
+        assert!(!zero.warnings.iter().any(|w| w.contains("negative")));
+        assert_eq!(clipped.materials, zero.materials);
+    }
+
+    #[test]
+    fn a_chromaticity_without_luminance_reads_as_neutral_with_a_warning() {
+        let scene = |c: &str| {
+            read(&format!(
+                "{SQUARE}c k =\n cxy {c}\nm m =\n c k\n rd 0.4\nf a b c d\n"
+            ))
+            .unwrap()
+        };
+        let zero = scene("0.4 0");
+        let grey = scene("0.333333333333333333 0.333333333333333333");
+        assert!(zero.warnings.iter().any(|w| w.contains("no luminance")));
+        assert_eq!(zero.materials, grey.materials);
     }
 }

@@ -16,9 +16,13 @@
 //! | `southwell`    | progressive shooting ([`southwell`])     | a batch of columns       |
 //! | `mc-shooting`  | Monte Carlo shooting ([`mc_shooting`])   | a batch of rays          |
 //! | `mc-gathering` | Monte Carlo gathering ([`mc_gathering`]) | a batch of rays          |
+//! | `hierarchical` | hierarchical radiosity with clusters ([`hierarchical`]) | a refinement pass |
 //!
 //! The Monte Carlo solvers take the mesh's rays ([`crate::transport::stochastic`]), not a
-//! [`Transport`]; their residual is an estimated relative RMS error ([`monte_carlo`]).
+//! [`Transport`]; their residual is an estimated relative RMS error ([`monte_carlo`]). The
+//! hierarchical solver makes its own links between nodes of a hierarchy over the mesh (no
+//! element-to-element matrix); its residual is the area-weighted RMS change between two
+//! refinement passes.
 //!
 //! # Residual and stopping
 //!
@@ -48,6 +52,7 @@
 
 pub mod direct;
 pub mod gauss_seidel;
+pub mod hierarchical;
 pub mod jacobi;
 pub mod mc_gathering;
 pub mod mc_shooting;
@@ -80,6 +85,9 @@ pub enum SolverKind {
     McShooting,
     /// Monte Carlo gathering (stochastic Jacobi): no form factors ([`mc_gathering`]).
     McGathering,
+    /// Hierarchical radiosity with clustering: links between nodes of a hierarchy over the
+    /// mesh, refined by power ([`hierarchical`]).
+    Hierarchical,
 }
 
 impl SolverKind {
@@ -96,11 +104,13 @@ impl SolverKind {
     /// through [`crate::pipeline`].
     pub const MONTE_CARLO: [SolverKind; 2] = [SolverKind::McShooting, SolverKind::McGathering];
 
-    /// Every solver name, form-factor solvers first (the one table the CLI and Python use).
+    /// Every solver name, form-factor solvers first, then Monte Carlo, then hierarchical (the
+    /// one table the CLI and Python use).
     pub fn names() -> Vec<&'static str> {
         Self::ALL
             .iter()
             .chain(Self::MONTE_CARLO.iter())
+            .chain([SolverKind::Hierarchical].iter())
             .map(|k| k.name())
             .collect()
     }
@@ -119,6 +129,7 @@ impl SolverKind {
             SolverKind::Southwell => "southwell",
             SolverKind::McShooting => "mc-shooting",
             SolverKind::McGathering => "mc-gathering",
+            SolverKind::Hierarchical => "hierarchical",
         }
     }
 }
@@ -143,6 +154,7 @@ impl FromStr for SolverKind {
             "southwell" | "progressive" => SolverKind::Southwell,
             "mc-shooting" | "mc_shooting" => SolverKind::McShooting,
             "mc-gathering" | "mc_gathering" => SolverKind::McGathering,
+            "hierarchical" | "hr" => SolverKind::Hierarchical,
             _ => {
                 return Err(Error::UnknownName {
                     kind: "solver",
@@ -405,6 +417,13 @@ pub fn new_solver<'a>(
                  pipeline::solve_mesh"
             )))
         }
+        SolverKind::Hierarchical => {
+            return Err(Error::InvalidArgument(
+                "hierarchical makes its own links over the mesh and takes no form factors: run \
+                 it through pipeline::solve_mesh"
+                    .into(),
+            ))
+        }
     })
 }
 
@@ -463,7 +482,11 @@ mod tests {
 
     #[test]
     fn names_round_trip() {
-        for k in SolverKind::ALL.into_iter().chain(SolverKind::MONTE_CARLO) {
+        for k in SolverKind::ALL
+            .into_iter()
+            .chain(SolverKind::MONTE_CARLO)
+            .chain([SolverKind::Hierarchical])
+        {
             assert_eq!(k.to_string().parse::<SolverKind>().unwrap(), k);
         }
         assert_eq!(
@@ -476,7 +499,7 @@ mod tests {
                 assert_eq!(name, "newton");
                 assert_eq!(
                     valid,
-                    "direct, jacobi, gauss-seidel, southwell, mc-shooting, mc-gathering"
+                    "direct, jacobi, gauss-seidel, southwell, mc-shooting, mc-gathering, hierarchical"
                 );
             }
             other => panic!("expected UnknownName, got {other:?}"),
