@@ -121,3 +121,16 @@ def test_solving_a_mesh_equals_solving_the_scene(cornell: rs.Scene) -> None:
     a = rs.solve(cornell, quality="preview")
     b = rs.solve(cornell.mesh(elements=1000), quality="preview")
     np.testing.assert_array_equal(a.b, b.b)
+
+
+def test_hierarchical_solver_reports_its_links_and_agrees_with_exact(cornell: rs.Scene) -> None:
+    exact = rs.solve(cornell, quality="preview", solver="direct")
+    hr = rs.solve(cornell, quality="preview", solver="hierarchical")
+    h = hr.stats["hierarchy"]
+    assert hr.stats["solver"] == "hierarchical" and h["links"] > 0 and h["passes"] >= 2
+    assert h["link_bytes"] > 0 and len(h["links_per_pass"]) == h["passes"]
+    for name, want in exact.objects.items():
+        if name != "light":
+            got = hr.objects[name]
+            # Per object within 3% (the reference also counts exposure at contact lines).
+            assert np.all(np.abs(got - want) <= 0.03 * want), (name, got, want)

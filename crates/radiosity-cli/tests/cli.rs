@@ -430,3 +430,60 @@ fn info_into_a_closed_pipe_exits_cleanly() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+/// `--solver hierarchical`: the summary names passes and links, `--stats` carries the
+/// hierarchy's figures, and the per-object radiosity is within 3% of exact factors + LU.
+#[test]
+fn hierarchical_solve_reports_its_links_and_agrees_with_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let (hr, st, lu) = (p("hr.json"), p("st.json"), p("lu.json"));
+    let o = radiosity(&[
+        "solve",
+        "cornell",
+        "--quality",
+        "preview",
+        "--solver",
+        "hierarchical",
+        "-o",
+        &hr,
+        "--stats",
+        &st,
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("links"), "{err}");
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&st).unwrap()).unwrap();
+    let h = &s["hierarchy"];
+    assert_eq!(s["solver"], "hierarchical");
+    assert!(
+        h["links"].as_u64().unwrap() > 0 && h["passes"].as_u64().unwrap() >= 2,
+        "{h}"
+    );
+    let o = radiosity(&[
+        "solve",
+        "cornell",
+        "--quality",
+        "preview",
+        "--solver",
+        "direct",
+        "-o",
+        &lu,
+    ]);
+    assert!(o.status.success());
+    let objects = |f: &str| -> Vec<serde_json::Value> {
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
+        v["objects"].as_array().unwrap().clone()
+    };
+    for (a, b) in objects(&hr).iter().zip(&objects(&lu)) {
+        if a["name"] == "light" {
+            continue;
+        }
+        for c in 0..3 {
+            let (x, y) = (
+                a["radiosity"][c].as_f64().unwrap(),
+                b["radiosity"][c].as_f64().unwrap(),
+            );
+            assert!((x - y).abs() <= 0.03 * y, "{a} vs {b}");
+        }
+    }
+}

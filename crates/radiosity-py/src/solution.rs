@@ -36,6 +36,7 @@ pub struct PySolution {
     shadow_rays: u64,
     stored_matrix: bool,
     monte_carlo: Option<pipeline::McStats>,
+    hierarchy: Option<radiosity::solve::hierarchical::HierarchyStats>,
     auto: bool,
     total_s: f64,
     quality: Quality,
@@ -110,6 +111,7 @@ pub fn solve<'py>(
         shadow_rays: solved.shadow_rays,
         stored_matrix: solved.stored_matrix,
         monte_carlo: solved.monte_carlo,
+        hierarchy: solved.hierarchy,
         auto: solved.auto,
         total_s: start.elapsed().as_secs_f64(),
         quality: q,
@@ -247,6 +249,23 @@ impl PySolution {
             d.set_item("rays_per_second", mc.rays_per_second)?;
             d.set_item("batches", mc.batches)?;
             d.set_item("sampler", mc.sampler)?;
+        }
+        if let Some(h) = &self.hierarchy {
+            let x = PyDict::new(py);
+            x.set_item("nodes", h.nodes)?;
+            x.set_item("clusters", h.clusters)?;
+            x.set_item("links", h.links)?;
+            x.set_item("element_links", h.element_links)?;
+            x.set_item("link_bytes", h.link_bytes)?;
+            x.set_item("passes", h.passes)?;
+            x.set_item("links_per_pass", h.links_per_pass.clone())?;
+            x.set_item("sweeps", h.sweeps)?;
+            x.set_item("epsilon", h.epsilon)?;
+            x.set_item("link_limit_reached", h.link_limit_reached)?;
+            x.set_item("max_factor_sum", h.max_factor_sum)?;
+            x.set_item("scaled_elements", h.scaled_elements)?;
+            x.set_item("sweeps_converged", h.sweeps_converged)?;
+            d.set_item("hierarchy", x)?;
         }
         Ok(d)
     }
