@@ -11,12 +11,12 @@ OUT=${2:-bench/out/hierarchical}
 mkdir -p "$OUT"
 RPK=../shared/scenes/rpk
 CLASSROOM=(--camera-origin 3.5,10.8,1.7 --camera-target 3.5,0,1.0 --camera-up 0,0,1 --fov 75)
-HOSPITAL=(--camera-origin 7.8,6.5,1.6 --camera-target 0,6.5,1.0 --camera-up 0,0,1 --fov 75)
+HOSPITAL=(--camera-origin 1.75,0.3,1.6 --camera-target 1.75,13,1.0 --camera-up 0,0,1 --fov 80)
 run() {
   local name=$1
   shift
   /usr/bin/time -f "$name: %e s wall, %M KiB peak" "$BIN" "$@" 2>&1 |
-    grep -E "^(solved|rendered|$name:)" || echo "$name failed"
+    grep -E "^(solved|rendered)|s wall, " || echo "$name failed"
 }
 for scene in classroom hospital; do
   if [ "$scene" = classroom ]; then f=$RPK/classroom.mgf; cam=("${CLASSROOM[@]}"); else
@@ -25,10 +25,10 @@ for scene in classroom hospital; do
   echo "== $scene"
   run "$scene solve preview" solve "$f" --quality preview --solver hierarchical \
     -o "$OUT/$scene-preview.json" --stats "$OUT/$scene-preview-stats.json"
-  run "$scene solve converged (RMS change < 1%, 50k elements)" solve "$f" --elements 50000 \
+  run "$scene solve converged (RMS change below 1 percent, 50k elements)" solve "$f" --elements 50000 \
     --tolerance 0.01 --solver hierarchical -o "$OUT/$scene-50k.json" \
     --stats "$OUT/$scene-50k-stats.json"
-  run "$scene solve converged (RMS change < 1%, 200k elements)" solve "$f" --elements 200000 \
+  run "$scene solve converged (RMS change below 1 percent, 200k elements)" solve "$f" --elements 200000 \
     --tolerance 0.01 --solver hierarchical -o "$OUT/$scene-200k.json" \
     --stats "$OUT/$scene-200k-stats.json"
   run "$scene render preview (mesh shading)" render "$f" --quality preview \
