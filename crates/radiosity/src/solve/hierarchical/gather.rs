@@ -188,7 +188,7 @@ impl State {
     }
 
     /// Sweeps until the relative change of the power norm is at most `tol` (or `max`
-    /// sweeps); returns the sweeps run.
+    /// sweeps); returns the sweeps run and whether `tol` was reached.
     pub fn iterate(
         &mut self,
         tree: &Tree,
@@ -196,7 +196,7 @@ impl State {
         tol: f64,
         max: usize,
         progress: &dyn Progress,
-    ) -> Result<usize> {
+    ) -> Result<(usize, bool)> {
         for k in 1..=max {
             crate::progress::check(progress)?;
             let field = pull(tree, &self.b_leaf);
@@ -219,10 +219,10 @@ impl State {
                 ));
             }
             if change <= tol * norm {
-                return Ok(k);
+                return Ok((k, true));
             }
         }
-        Ok(max)
+        Ok((max, false))
     }
 
     /// Area-mean radiosity of every node of the current solution.
@@ -301,6 +301,8 @@ fn gather(tree: &Tree, plan: &Plan, f: &Field) -> Gathered {
             let d = n.centroid - ns.centroid;
             let r = d.length();
             if r <= 0.0 {
+                // Only a near link can join two nodes with one centroid (no direction for
+                // its cosines): dropped, as a transfer below the threshold.
                 continue;
             }
             let d = d / r;

@@ -211,17 +211,16 @@ impl Refine<'_> {
                     match l.kernel {
                         Kernel::Near(_) => {
                             if self.estimate(l.p, l.q).power <= self.epsilon {
-                                out.push(*l);
+                                self.push(&mut out, *l);
                             } else {
                                 self.pair(l.p, l.q, &mut out)
                             }
                         }
-                        _ => {
-                            let (np, nq) = (self.node(l.p), self.node(l.q));
-                            if (np.is_leaf() && nq.is_leaf())
-                                || self.estimate(l.p, l.q).keeps(l.vis as f64, self)
-                            {
-                                out.push(*l);
+                        // Two elements with the closed-form factor: nothing finer exists.
+                        Kernel::Form(_) => self.push(&mut out, *l),
+                        Kernel::Point(_) => {
+                            if self.estimate(l.p, l.q).keeps(l.vis as f64, self) {
+                                self.push(&mut out, *l);
                             } else {
                                 self.pair(l.p, l.q, &mut out)
                             }
@@ -236,7 +235,7 @@ impl Refine<'_> {
             })
     }
 
-    /// The oracle's figures for a pair, `None` when the spheres touch.
+    /// The oracle's figures for a pair.
     fn estimate(&self, p: u32, q: u32) -> Estimate {
         let (np, nq) = (self.node(p), self.node(q));
         let d = nq.centroid - np.centroid;

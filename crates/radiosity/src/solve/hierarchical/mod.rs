@@ -26,8 +26,9 @@
 //! of a link is a fraction of `rays` segments (noise on dim links, split on bright ones). Near
 //! pairs of dim pieces get a softened kernel ([`link::Kernel::Near`]). The kernels' errors
 //! scatter about the true factor sums (furnace: worst element 3.3%, mean +0.8%); an element
-//! whose `rho x` factor sum would exceed 0.98 is scaled to it so the sweeps always contract
-//! ([`gather::Plan::scale`], counted in the stats).
+//! whose `rho x` factor sum would exceed 0.98 is scaled to it so the sweeps contract (the
+//! sums are measured with a radiosity of 1 everywhere; the harmonics' small negative lobes make
+//! this a near, not a strict, bound; [`gather::Plan::scale`], counted in the stats).
 //! Exposure of covered element parts is not modelled (element areas are used whole).
 
 pub mod gather;
@@ -43,6 +44,9 @@ use crate::solve::Solution;
 use glam::DVec3;
 use serde::Serialize;
 use std::sync::atomic::Ordering;
+
+/// Bytes of one link with its two gather-plan entries.
+pub const LINK_BYTES: usize = std::mem::size_of::<link::Link>() + 2 * gather::ENTRY_BYTES;
 
 /// Parameters of the hierarchical solver.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,7 +69,8 @@ pub struct HierarchicalParams {
     pub rays: usize,
     /// Seed of the shadow-ray samples.
     pub seed: u64,
-    /// Most links of a pass. Default 40 million (960 MB).
+    /// Most links of a pass (36 bytes each with their gather plan). Default 30 million
+    /// (1.1 GB; the refinement holds the last pass's links beside them).
     pub max_links: usize,
     /// A pass's sweeps stop at this relative change of the power norm. Default 1e-5.
     pub sweep_tolerance: f64,
@@ -84,7 +89,7 @@ impl Default for HierarchicalParams {
             factor_cap: 0.25,
             rays: 4,
             seed: 0,
-            max_links: 40_000_000,
+            max_links: 30_000_000,
             sweep_tolerance: 1e-5,
             max_sweeps: 1000,
         }
@@ -107,6 +112,9 @@ impl HierarchicalParams {
         if self.max_passes == 0 || self.max_sweeps == 0 || self.rays == 0 {
             return bad("hierarchical max_passes, max_sweeps and rays must be at least 1");
         }
+        if self.max_links == 0 || self.max_links > (u32::MAX / 2) as usize {
+            return bad("hierarchical max_links must be in 1..=2^31 - 1");
+        }
         if !(self.shadow_ratio >= 0.0 && self.factor_cap > 0.0 && self.sweep_tolerance >= 0.0) {
             return bad("hierarchical shadow_ratio, factor_cap, sweep_tolerance out of range");
         }
@@ -123,7 +131,7 @@ pub struct HierarchyStats {
     pub clusters: usize,
     /// Links of the final pass.
     pub links: usize,
-    /// Of which links between two elements.
+    /// Of which element-to-element links with the closed-form factor.
     pub element_links: usize,
     /// Bytes of the final pass's links and of their gather plan (both directions).
     pub link_bytes: usize,
@@ -237,10 +245,9 @@ pub fn solve(
                         "the hierarchical links of {} elements at threshold {eps:.1e}",
                         mesh.len()
                     ),
-                    needed_mib: (params.max_links * std::mem::size_of::<link::Link>()) as f64
-                        / (1u64 << 20) as f64,
-                    limit_mib: (params.max_links * std::mem::size_of::<link::Link>()) as f64
-                        / (1u64 << 20) as f64,
+                    // At least the limit: the pass stopped there.
+                    needed_mib: (params.max_links * LINK_BYTES) as f64 / (1u64 << 20) as f64,
+                    limit_mib: (params.max_links * LINK_BYTES) as f64 / (1u64 << 20) as f64,
                     hint: "ask for fewer elements or a larger first threshold".into(),
                 });
             }
@@ -250,15 +257,15 @@ pub fn solve(
         links_per_pass.push(links.len());
         epsilon = eps;
         plan = gather::Plan::new(&tree, &links, &rho_max);
-        let before = sweeps;
-        sweeps += state.iterate(
+        let (run, done) = state.iterate(
             &tree,
             &plan,
             params.sweep_tolerance,
             params.max_sweeps,
             progress,
         )?;
-        sweeps_converged = sweeps - before < params.max_sweeps;
+        sweeps += run;
+        sweeps_converged = done;
         let b = state.b_leaf.clone();
         if let Some(old) = &prev {
             residual = rms_change(&mesh.area, old, &b);
@@ -290,7 +297,7 @@ pub fn solve(
         clusters: tree.clusters,
         links: links.len(),
         element_links,
-        link_bytes: links.len() * (std::mem::size_of::<link::Link>() + 2 * gather::ENTRY_BYTES),
+        link_bytes: links.len() * LINK_BYTES,
         passes: links_per_pass.len(),
         links_per_pass,
         sweeps,
