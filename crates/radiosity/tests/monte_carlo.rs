@@ -247,8 +247,7 @@ fn shooting_gathering_and_exact_agree_on_the_cornell_box() {
 /// Four ways to the same answer on the coloured box (one emitting face, six reflectances, no
 /// occluders, so exact factors are exact): exact factors with LU (the reference), hemicube
 /// factors with Gauss-Seidel, Monte Carlo gathering, and the hierarchical solver, per object
-/// and channel. Measured worst: hemicube 0.10%, gathering 0.044%, hierarchical 1.3% (its
-/// point kernels and cluster harmonics; see `solve::hierarchical`).
+/// and channel. Measured worst: hemicube 0.10%, gathering 0.044%, hierarchical 0.021%.
 #[test]
 fn hemicube_monte_carlo_and_hierarchical_agree_with_exact_factors() {
     let scene = coloured_box();
@@ -268,7 +267,7 @@ fn hemicube_monte_carlo_and_hierarchical_agree_with_exact_factors() {
             mc_options(SolverKind::McGathering, mesh, 4_000_000, 3),
             0.01,
         ),
-        ("hierarchical", hierarchical, 0.025),
+        ("hierarchical", hierarchical, 0.01),
     ];
     for (name, o, tol) in runs {
         let s = solve(&scene, &o);

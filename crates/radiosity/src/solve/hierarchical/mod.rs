@@ -25,7 +25,7 @@
 //! single lobe, see [`sh`]); the refinement keeps bright links off clusters. Partial visibility
 //! of a link is a fraction of `rays` segments (noise on dim links, split on bright ones). Near
 //! pairs of dim pieces get a softened kernel ([`link::Kernel::Near`]). The kernels' errors
-//! scatter about the true factor sums (furnace: worst element 3.3%, mean +0.8%); an element
+//! scatter about the true factor sums (furnace: worst element 1.2%, mean +0.11%); an element
 //! whose `rho x` factor sum would exceed 0.98 is scaled to it so the sweeps contract (the
 //! sums are measured with a radiosity of 1 everywhere; the harmonics' small negative lobes make
 //! this a near, not a strict, bound; [`gather::Plan::scale`], counted in the stats).
@@ -356,7 +356,7 @@ mod tests {
         // Closed box, rho 0.5, L_e 1: B = pi / (1 - 0.5) on every element, whatever the
         // links, if the factors of every element sum to 1. Point links and the harmonics are
         // approximations whose errors scatter about the true sums (measured: worst element
-        // 3.3% off, area mean +0.83%; clipping every factor sum above 1 gave a mean 3% low, a
+        // 1.2% off, area mean +0.11%; clipping every factor sum above 1 gave a mean 3% low, a
         // kernel off by a constant factor is off by tens of percent).
         let scene = crate::testing::closed_box(glam::DVec3::new(1.0, 0.7, 1.3), 0.5, 1.0);
         let mesh = Mesh::subdivide(&scene, MeshParams::MaxEdge(0.1)).unwrap();
@@ -376,8 +376,8 @@ mod tests {
             .map(|(b, a)| a * b.x)
             .sum::<f64>()
             / mesh.total_area();
-        assert!(worst < 0.05, "worst element off by {worst}");
-        assert!((mean / want - 1.0).abs() < 0.015, "mean {mean} vs {want}");
+        assert!(worst < 0.03, "worst element off by {worst}");
+        assert!((mean / want - 1.0).abs() < 0.005, "mean {mean} vs {want}");
         assert!(s.stats.links > 0 && s.stats.clusters > 0);
         assert!(s.solution.converged);
     }
@@ -422,9 +422,9 @@ mod tests {
             },
         );
         let (wc, wf) = (worst(&coarse.solution.b), worst(&fine.solution.b));
-        // Measured: 1.5% and 1.1% worst object channel (reflected power +0.58%).
+        // Measured: 1.4% and 0.56% worst object channel (reflected power -0.04%).
         assert!(wc < 0.03, "default tolerance: worst object {wc}");
-        assert!(wf < 0.02, "tolerance 0.002: worst object {wf}");
+        assert!(wf < 0.015, "tolerance 0.002: worst object {wf}");
         assert!(wf < wc, "{wf} vs {wc}");
         assert!(fine.stats.links > coarse.stats.links);
         // Total reflected power.
@@ -436,7 +436,10 @@ mod tests {
                 .sum()
         };
         let (pr, pf) = (power(&r.solution.b), power(&fine.solution.b));
-        assert!((pf / pr - 1.0).abs() < 0.01, "reflected power {pf} vs {pr}");
+        assert!(
+            (pf / pr - 1.0).abs() < 0.005,
+            "reflected power {pf} vs {pr}"
+        );
     }
 
     #[test]
