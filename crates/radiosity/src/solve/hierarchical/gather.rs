@@ -176,12 +176,12 @@ impl Plan {
 }
 
 impl State {
-    /// Starts at `b = E`.
-    pub fn new(_tree: &Tree, mesh: &Mesh, emission: &[DVec3], rho: &[DVec3]) -> Self {
+    /// Starts at `b = E`, with the mesh's emitted radiosity and reflectance per element.
+    pub fn new(mesh: &Mesh, emission: Vec<DVec3>, rho: Vec<DVec3>) -> Self {
         State {
-            emission: emission.to_vec(),
-            rho: rho.to_vec(),
-            b_leaf: emission.to_vec(),
+            b_leaf: emission.clone(),
+            emission,
+            rho,
             h_leaf: vec![DVec3::ZERO; mesh.len()],
             area: mesh.area.clone(),
         }

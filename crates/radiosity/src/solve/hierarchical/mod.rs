@@ -199,7 +199,7 @@ pub fn solve(
         .map(|n| n.emission + n.rho * ambient)
         .collect();
     let rho_max: Vec<f64> = rho.iter().map(|r| r.max_element()).collect();
-    let mut state = gather::State::new(&tree, mesh, &emission, &rho);
+    let mut state = gather::State::new(mesh, emission, rho);
     let mut prev: Option<Vec<DVec3>> = None;
     let mut history = Vec::new();
     let mut links_per_pass = Vec::new();
